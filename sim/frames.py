@@ -1,0 +1,112 @@
+"""Frame conventions of the whole project, defined once.
+
+World frame: right-handed, Z up, metres, seconds. The floor is the plane z = 0.
+Rest pose of the body ("T-pose", all local rotations identity): the person stands facing +X with
+their left on +Y, arms stretched sideways. Every body frame is then aligned with the world frame.
+
+Quaternions are (w, x, y, z), unit norm. A joint's local rotation maps the child body's frame into
+its parent's frame; global rotations map body frame -> world. Rotation maths goes through
+`scipy.spatial.transform.Rotation` (vectorised and well tested), wrapped here so the (w, x, y, z)
+order is stated in one place.
+
+SMPL and AMASS data come in SMPL's body frame (x = body's left, y = up, z = forward).
+`SMPL_TO_WORLD` maps that frame onto the project's rest-pose frame.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+GRAVITY_MPS2 = 9.81
+GRAVITY_VECTOR_MPS2 = np.array([0.0, 0.0, -GRAVITY_MPS2])
+
+# Columns are the SMPL axes expressed in project axes: SMPL x(left) -> +Y, y(up) -> +Z, z(forward) -> +X.
+SMPL_TO_WORLD = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+
+IDENTITY_QUAT = np.array([1.0, 0.0, 0.0, 0.0])
+
+
+def rot(quat_wxyz: np.ndarray) -> Rotation:
+    """Rotation object from (..., 4) quaternions in (w, x, y, z) order."""
+    q = np.asarray(quat_wxyz, dtype=float)
+    return Rotation.from_quat(q.reshape(-1, 4), scalar_first=True)
+
+
+def quat(r: Rotation, shape: tuple[int, ...] | None = None) -> np.ndarray:
+    """(w, x, y, z) quaternions of a Rotation, canonical sign (w >= 0), optionally reshaped."""
+    q = r.as_quat(canonical=True, scalar_first=True)
+    return q if shape is None else q.reshape(*shape, 4)
+
+
+def quat_to_matrix(quat_wxyz: np.ndarray) -> np.ndarray:
+    """(..., 4) quaternions -> (..., 3, 3) rotation matrices."""
+    q = np.asarray(quat_wxyz, dtype=float)
+    return rot(q).as_matrix().reshape(*q.shape[:-1], 3, 3)
+
+
+def matrix_to_quat(matrix: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) rotation matrices -> (..., 4) quaternions (w >= 0)."""
+    m = np.asarray(matrix, dtype=float)
+    return quat(Rotation.from_matrix(m.reshape(-1, 3, 3)), m.shape[:-2])
+
+
+def quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton product a * b of broadcastable (..., 4) quaternions (w, x, y, z)."""
+    aw, ax, ay, az = np.moveaxis(np.asarray(a, float), -1, 0)
+    bw, bx, by, bz = np.moveaxis(np.asarray(b, float), -1, 0)
+    return np.stack(
+        [
+            aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+        ],
+        axis=-1,
+    )
+
+
+def quat_conjugate(q: np.ndarray) -> np.ndarray:
+    return np.asarray(q, float) * np.array([1.0, -1.0, -1.0, -1.0])
+
+
+def quat_rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Rotate broadcastable (..., 3) vectors by (..., 4) unit quaternions."""
+    q = np.asarray(q, float)
+    v = np.asarray(v, float)
+    w = q[..., :1]
+    u = q[..., 1:]
+    t = 2.0 * np.cross(u, v)
+    return v + w * t + np.cross(u, t)
+
+
+def axis_angle_to_quat(rotvec: np.ndarray) -> np.ndarray:
+    """(..., 3) rotation vectors (axis * angle, radians) -> (..., 4) quaternions."""
+    v = np.asarray(rotvec, float)
+    return quat(Rotation.from_rotvec(v.reshape(-1, 3)), v.shape[:-1])
+
+
+def quat_to_axis_angle(q: np.ndarray) -> np.ndarray:
+    q = np.asarray(q, float)
+    return rot(q).as_rotvec().reshape(*q.shape[:-1], 3)
+
+
+def yaw_quat(yaw_rad: np.ndarray) -> np.ndarray:
+    """Quaternions of rotations about world Z by `yaw_rad`."""
+    half = 0.5 * np.asarray(yaw_rad, float)
+    zeros = np.zeros_like(half)
+    return np.stack([np.cos(half), zeros, zeros, np.sin(half)], axis=-1)
+
+
+def heading_of(quat_wxyz: np.ndarray) -> np.ndarray:
+    """Yaw angle (rad) of the body's forward axis (+X) projected on the floor."""
+    fwd = quat_rotate(quat_wxyz, np.array([1.0, 0.0, 0.0]))
+    return np.arctan2(fwd[..., 1], fwd[..., 0])
+
+
+def quat_continuous(q: np.ndarray) -> np.ndarray:
+    """Flip signs along the first axis (time) so consecutive quaternions share a hemisphere."""
+    q = np.asarray(q, float)
+    step_sign = np.where(np.sum(q[1:] * q[:-1], axis=-1) < 0, -1.0, 1.0)
+    sign = np.concatenate([np.ones_like(step_sign[:1]), np.cumprod(step_sign, axis=0)], axis=0)
+    return q * sign[..., None]
