@@ -77,13 +77,13 @@ def _sym(a: float) -> tuple[float, float]:
 
 _SPINE = JointLimit("YXZ", _sym(25), (-30, 50), _sym(35))
 JOINT_LIMITS: dict[str, JointLimit] = {
-    "l_hip": JointLimit("YXZ", (-30, 50), (-125, 35), _sym(45)),
-    "r_hip": JointLimit("YXZ", (-50, 30), (-125, 35), _sym(45)),
+    "l_hip": JointLimit("YXZ", (-30, 50), (-125, 40), _sym(45)),
+    "r_hip": JointLimit("YXZ", (-50, 30), (-125, 40), _sym(45)),
     "spine1": _SPINE, "spine2": _SPINE, "spine3": _SPINE,
     "l_knee": JointLimit("YXZ", _sym(10), (-5, 150), _sym(30)),
     "r_knee": JointLimit("YXZ", _sym(10), (-5, 150), _sym(30)),
-    "l_ankle": JointLimit("YXZ", _sym(30), (-35, 55), _sym(35)),
-    "r_ankle": JointLimit("YXZ", _sym(30), (-35, 55), _sym(35)),
+    "l_ankle": JointLimit("YXZ", _sym(30), (-40, 55), _sym(35)),
+    "r_ankle": JointLimit("YXZ", _sym(30), (-40, 55), _sym(35)),
     "l_foot": JointLimit("YXZ", _sym(15), (-70, 40), _sym(20)),
     "r_foot": JointLimit("YXZ", _sym(15), (-70, 40), _sym(20)),
     "neck": JointLimit("YXZ", _sym(40), (-45, 60), _sym(70)),

@@ -1,0 +1,112 @@
+"""`Motion`: the plain type every motion source produces and the replay consumes."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from sim.errors import ConfigError
+from sim.frames import quat, quat_continuous, rot
+from sim.kinematics import foot_point_positions, forward_kinematics
+from sim.skeleton import NUM_JOINTS, BodyShape, Skeleton
+
+MIN_FPS, MAX_FPS = 10.0, 1000.0
+
+
+@dataclass(frozen=True)
+class Motion:
+    """A pose sequence on the SMPL skeleton of `shape`.
+
+    local_quats: (T, 24, 4) unit quaternions (w, x, y, z), joint 0 is the root's global rotation.
+    root_pos_m: (T, 3) pelvis joint position in the world (Z up), metres.
+    source: where it came from (kind, file, seed, parameters), carried into recordings.
+    """
+
+    fps: float
+    local_quats: np.ndarray
+    root_pos_m: np.ndarray
+    name: str = "motion"
+    shape: BodyShape = field(default_factory=BodyShape)
+    source: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        where = f"motion '{self.name}'"
+        if not (np.isfinite(self.fps) and MIN_FPS <= self.fps <= MAX_FPS):
+            raise ConfigError(f"{where}: frame rate {self.fps!r} Hz is outside [{MIN_FPS}, {MAX_FPS}]")
+        q = np.asarray(self.local_quats, dtype=float)
+        t = np.asarray(self.root_pos_m, dtype=float)
+        if q.ndim != 3 or q.shape[1:] != (NUM_JOINTS, 4):
+            raise ConfigError(f"{where}: local_quats has shape {q.shape}, expected (T, {NUM_JOINTS}, 4)")
+        if t.shape != (q.shape[0], 3):
+            raise ConfigError(f"{where}: root_pos_m has shape {t.shape}, expected ({q.shape[0]}, 3)")
+        if q.shape[0] < 2:
+            raise ConfigError(f"{where}: needs at least 2 frames, has {q.shape[0]}")
+        if not (np.isfinite(q).all() and np.isfinite(t).all()):
+            raise ConfigError(f"{where}: contains NaN or infinite values")
+        norms = np.linalg.norm(q, axis=-1)
+        if np.abs(norms - 1.0).max() > 1e-3:
+            raise ConfigError(f"{where}: local_quats are not unit quaternions (norm {norms.min():.3g}"
+                              f"..{norms.max():.3g})")
+        object.__setattr__(self, "local_quats", quat_continuous(q / norms[..., None]))
+        object.__setattr__(self, "root_pos_m", t)
+
+    @property
+    def num_frames(self) -> int:
+        return self.local_quats.shape[0]
+
+    @property
+    def duration_s(self) -> float:
+        return (self.num_frames - 1) / self.fps
+
+    @property
+    def times_s(self) -> np.ndarray:
+        return np.arange(self.num_frames) / self.fps
+
+    @property
+    def skeleton(self) -> Skeleton:
+        return Skeleton(self.shape)
+
+    def with_(self, **changes) -> "Motion":
+        return replace(self, **changes)
+
+    def resample(self, fps: float) -> "Motion":
+        """The same motion at another frame rate: slerp for rotations, linear for translation."""
+        if not (np.isfinite(fps) and MIN_FPS <= fps <= MAX_FPS):
+            raise ConfigError(f"resample: target frame rate {fps!r} Hz is outside [{MIN_FPS}, {MAX_FPS}]")
+        n = int(np.floor(self.duration_s * fps + 1e-9)) + 1
+        x = np.arange(n) * (self.fps / fps)
+        i0 = np.clip(np.floor(x).astype(int), 0, self.num_frames - 1)
+        i1 = np.clip(i0 + 1, 0, self.num_frames - 1)
+        a = (x - i0)[:, None]
+        q0 = rot(self.local_quats[i0].reshape(-1, 4))
+        q1 = rot(self.local_quats[i1].reshape(-1, 4))
+        step = (q0.inv() * q1).as_rotvec()
+        alpha = np.repeat(a, NUM_JOINTS, axis=0)
+        q = quat(q0 * Rotation.from_rotvec(step * alpha), (n, NUM_JOINTS))
+        t = self.root_pos_m[i0] * (1 - a) + self.root_pos_m[i1] * a
+        return self.with_(fps=float(fps), local_quats=q, root_pos_m=t)
+
+    def trim(self, start_s: float = 0.0, end_s: float | None = None) -> "Motion":
+        end_s = self.duration_s if end_s is None else end_s
+        if not (0.0 <= start_s < end_s <= self.duration_s + 1e-9):
+            raise ConfigError(f"trim: [{start_s}, {end_s}] s is not inside motion '{self.name}' "
+                              f"(0 to {self.duration_s:.3f} s)")
+        i0 = int(round(start_s * self.fps))
+        i1 = int(round(end_s * self.fps)) + 1
+        if i1 - i0 < 2:
+            raise ConfigError(f"trim: [{start_s}, {end_s}] s leaves fewer than 2 frames")
+        return self.with_(local_quats=self.local_quats[i0:i1], root_pos_m=self.root_pos_m[i0:i1])
+
+    def lowest_sole_height_m(self) -> np.ndarray:
+        """(T,) height of the lowest sole point in each frame."""
+        glob, pos = forward_kinematics(self.skeleton, self.root_pos_m, self.local_quats)
+        pts = foot_point_positions(self.skeleton, glob, pos)
+        return np.min(np.stack([p[:, 2] for p in pts.values()], axis=1), axis=1)
+
+    def grounded(self) -> "Motion":
+        """Shift vertically so the lowest sole point of the whole clip touches the floor."""
+        dz = -float(self.lowest_sole_height_m().min())
+        return self.with_(root_pos_m=self.root_pos_m + np.array([0.0, 0.0, dz]))
+

@@ -1,0 +1,268 @@
+"""Locomotion plans: walking, running, side-stepping, turning and curved paths.
+
+A gait is a step schedule (alternating swings at a fixed cadence, right foot first) laid along a
+pelvis path. Each foot is planted at the path point of its mid-stance; between plantings it swings
+on a minimum-jerk path with heel-off before lift-off. The pelvis rises and falls as an inverted
+pendulum when walking and as a spring-mass with ballistic flight when running; its height is kept
+where both legs can reach their feet. Speed ramps up from standing and back down, so a gait clip
+starts and ends in the standing pose that all standing clips share.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from sim.errors import ConfigError
+from scipy.spatial.transform import Rotation
+
+from sim import anatomy
+from sim.frames import GRAVITY_MPS2
+from sim.procedural.body_plan import (BodyPlan, FootTrack, ankle_positions, max_pelvis_height,
+                                      max_reach_m,
+                                      pelvis_rotation, ramp, smoothstep)
+from sim.procedural.poses import (STAND_PITCH_DEG, Stance, arms_down, neutral_head,
+                                  standing_stance)
+from sim.skeleton import JOINT_INDEX, Skeleton
+
+
+@dataclass(frozen=True)
+class GaitParams:
+    """speed_mps along the path; step_length_m per step; duty: stance fraction of a stride;
+    turn_rate_dps: heading change (deg/s) at full speed, a function of time for curves;
+    direction_deg: travel direction relative to facing (0 forward, 90 left, -90 right)."""
+
+    speed_mps: float
+    step_length_m: float
+    duty: float = 0.62
+    turn_rate_dps: float = 0.0
+    curve_amplitude_dps: float = 0.0
+    curve_period_s: float = 6.0
+    direction_deg: float = 0.0
+    arm_swing_deg: float = 20.0
+    elbow_flex_deg: float = 18.0
+    trunk_lean_deg: float = 4.0
+    leg_extension: float = 0.99
+    sway_m: float = 0.02
+    clearance_m: float = 0.05
+    heel_raise_deg: float = 40.0
+    heel_strike_deg: float = 15.0
+    plant_fraction: float = 0.5
+    toe_down_fraction: float = 0.6  # part of the swing over which the raised heel comes down
+    running: bool = False
+
+    def validate(self) -> None:
+        if not (0.05 <= self.speed_mps <= 6.0):
+            raise ConfigError(f"gait speed_mps={self.speed_mps} is outside [0.05, 6.0] m/s")
+        if not (0.1 <= self.step_length_m <= 1.6):
+            raise ConfigError(f"gait step_length_m={self.step_length_m} is outside [0.1, 1.6] m")
+        cadence = self.speed_mps / self.step_length_m
+        if not (0.6 <= cadence <= 3.6):
+            raise ConfigError(f"gait speed {self.speed_mps} m/s with step length {self.step_length_m} m "
+                              f"gives {cadence:.2f} steps/s, outside [0.6, 3.6]")
+        if not (0.3 <= self.duty <= 0.75):
+            raise ConfigError(f"gait duty={self.duty} is outside [0.3, 0.75]")
+        if abs(self.turn_rate_dps) > 90 or abs(self.curve_amplitude_dps) > 90:
+            raise ConfigError("gait turn rate above 90 deg/s is not a walk")
+
+
+def _integrate(values: np.ndarray, dt: float) -> np.ndarray:
+    """Trapezoidal running integral starting at zero."""
+    out = np.zeros_like(values)
+    out[1:] = np.cumsum(0.5 * (values[1:] + values[:-1]) * dt, axis=0)
+    return out
+
+
+def gait_plan(skel: Skeleton, params: GaitParams, duration_s: float, fps: float) -> BodyPlan:
+    params.validate()
+    cadence = params.speed_mps / params.step_length_m
+    stride = 2.0 / cadence
+    swing = (1.0 - params.duty) * stride
+    first = 0.25
+    n_steps = int(np.floor((duration_s - first - swing - 0.35) / (stride / 2))) + 1
+    if n_steps < 2:
+        raise ConfigError(f"gait duration {duration_s} s is too short for two steps at "
+                          f"{cadence:.2f} steps/s")
+    T = int(round(duration_s * fps)) + 1
+    t = np.arange(T) / fps
+    dt = 1.0 / fps
+    swing_start = first + np.arange(n_steps) * stride / 2
+    landing = swing_start + swing
+    last_land = landing[-1]
+
+    envelope = ramp(t, first - 0.1, first + 0.75 * stride) * (1 - ramp(t, last_land - 0.6 * stride,
+                                                                      last_land + 0.05))
+    omega = np.radians(params.turn_rate_dps + params.curve_amplitude_dps
+                       * np.sin(2 * np.pi * t / params.curve_period_s)) * envelope
+    face = _integrate(omega, dt)
+    travel = face + np.radians(params.direction_deg)
+    speed = params.speed_mps * envelope
+    path = _integrate(np.stack([speed * np.cos(travel), speed * np.sin(travel)], axis=1), dt)
+
+    stand = standing_stance(skel)
+    lateral_half = stand.half_width_m
+    if abs(params.direction_deg) > 45:  # side-stepping: feet must not cross
+        lateral_half = max(lateral_half, 0.5 * params.step_length_m + 0.05)
+
+    def path_at(time: float) -> tuple[np.ndarray, float]:
+        k = int(np.clip(round(time * fps), 0, T - 1))
+        return path[k], face[k]
+
+    def placement(side: str, time: float) -> tuple[np.ndarray, float]:
+        p, yaw = path_at(time)
+        sign = 1.0 if side == "l" else -1.0
+        local = np.array([stand.ball_forward_m, sign * lateral_half])
+        c, s = np.cos(yaw), np.sin(yaw)
+        return p + np.array([c * local[0] - s * local[1], s * local[0] + c * local[1]]), yaw
+
+    feet = {}
+    for side, parity in (("r", 0), ("l", 1)):
+        steps = np.arange(parity, n_steps, 2)
+        lifts = swing_start[steps]
+        lands = landing[steps]
+        # Stance k lasts from landing k-1 (or t=0) to lift k (or the end); planted at mid-stance.
+        starts = np.concatenate([[0.0], lands])
+        ends = np.concatenate([lifts, [duration_s]])
+        # Planted so the ankle passes under the pelvis at `plant_fraction` of the stance.
+        spots = [placement(side, 0.0 if k == 0 else (a + params.plant_fraction * (b - a) if k < len(starts) - 1 else duration_s))
+                 for k, (a, b) in enumerate(zip(starts, ends))]
+        heel = anatomy.foot_points(skel)[f"{side}_heel"][1]
+        heel_to_ball = skel.offsets_m[JOINT_INDEX[f"{side}_foot"]] - heel
+        feet[side] = _foot_track(t, side, stand, spots, lifts, lands, params, stride, heel_to_ball)
+
+    pelvis_xy = path.copy()
+    yaw_osc = np.radians(4.0) * envelope * np.cos(2 * np.pi * (t - landing[0]) / stride)
+    single_mid = swing_start[1] + swing / 2  # pelvis highest here (right foot in mid-stance)
+    sway = -params.sway_m * envelope * np.cos(2 * np.pi * (t - single_mid) / stride)
+    if abs(params.direction_deg) > 45:
+        sway[:] = 0.0
+    pelvis_xy += np.stack([-np.sin(face) * sway, np.cos(face) * sway], axis=1)
+    roll = -np.radians(3.0) * envelope * np.cos(2 * np.pi * (t - single_mid) / stride)
+    pitch = np.radians(params.trunk_lean_deg) * envelope + np.radians(STAND_PITCH_DEG)
+    rotation = pelvis_rotation(face + yaw_osc, pitch, roll)
+
+    # Only stance legs hold the pelvis up; a swing leg that falls short simply flexes less.
+    reach, swinging = [], {}
+    for side, parity in (("r", 0), ("l", 1)):
+        h = max_pelvis_height(skel, side, pelvis_xy, rotation, ankle_positions(skel, side, feet[side]),
+                              margin=params.leg_extension)
+        in_swing = np.zeros(T, bool)
+        for lo, hi in zip(swing_start[parity::2], landing[parity::2]):
+            in_swing |= (t > lo) & (t < hi)
+        reach.append(np.where(in_swing, np.inf, h))
+        swinging[side] = in_swing
+    if params.running:
+        shape = _spring_mass(t, landing[0], stride, params.duty)
+        steady = envelope > 0.99
+        base = np.min((np.minimum(*reach) - shape)[steady]) - 0.004
+        run_z = np.minimum(base, stand.pelvis_height_m) + shape
+        z = (1 - envelope) * stand.pelvis_height_m + envelope * run_z
+        z = np.minimum(z, np.minimum(*reach) - 0.001)
+    else:
+        # Inverted pendulum: the pelvis rides on the arcs of the legs, never above standing height.
+        walk_z = soft_min([np.full(T, stand.pelvis_height_m - 0.012), *reach], 0.012)
+        z = np.minimum((1 - envelope) * stand.pelvis_height_m + envelope * walk_z, np.minimum(*reach))
+
+    pelvis_pos = np.column_stack([pelvis_xy, z])
+    for side in ("l", "r"):
+        _keep_swing_reachable(skel, side, feet[side], pelvis_pos, rotation, swinging[side])
+    plan = BodyPlan(fps=fps, pelvis_pos=pelvis_pos, pelvis_yaw=face + yaw_osc,
+                    pelvis_pitch=pitch, pelvis_roll=roll, feet=feet)
+    arms_down(plan)
+    phase = 2 * np.pi * (t - landing[1]) / stride  # left heel strike at phase 0
+    swing_amp = params.arm_swing_deg * envelope * (0.3 if abs(params.direction_deg) > 45 else 1.0)
+    plan.add("l_shoulder", "z", swing_amp * np.cos(phase))
+    plan.add("r_shoulder", "z", swing_amp * np.cos(phase))
+    flex = params.elbow_flex_deg + 10.0 * envelope * (1.0 if params.running else 0.4)
+    plan.add("l_elbow", "z", -(flex + 8.0 * envelope * 0.5 * (1 - np.cos(phase))))
+    plan.add("r_elbow", "z", flex + 8.0 * envelope * 0.5 * (1 + np.cos(phase)))
+    # Trunk counter-rotates against the pelvis so the head keeps facing the path.
+    counter = -np.degrees(yaw_osc)
+    plan.add("spine2", "z", 0.5 * counter)
+    plan.add("spine3", "z", 0.5 * counter)
+    plan.add("spine3", "x", -0.5 * np.degrees(roll))
+    neutral_head(plan, pitch)
+    return plan
+
+
+def _keep_swing_reachable(skel: Skeleton, side: str, track: FootTrack, pelvis_pos: np.ndarray,
+                          rotation, in_swing: np.ndarray, fraction: float = 0.97) -> None:
+    """Pull a swinging foot back toward the hip where its planned path is out of the leg's reach
+    (at the start and end of a gait the pelvis lags the feet); stance feet are never moved."""
+    hip = pelvis_pos + rotation.apply(skel.offsets_m[JOINT_INDEX[f"{side}_hip"]])
+    d = ankle_positions(skel, side, track) - hip
+    dist = np.linalg.norm(d, axis=1)
+    limit = fraction * max_reach_m(skel, side)
+    over = in_swing & (dist > limit)
+    track.ball[over] -= d[over] * (1 - limit / dist[over])[:, None]
+
+
+def soft_min(curves: list[np.ndarray], softness_m: float) -> np.ndarray:
+    """Smooth lower envelope of curves (never above their minimum)."""
+    stack = np.stack(curves)
+    low = stack.min(axis=0)
+    return low - softness_m * np.log(np.sum(np.exp(-(stack - low) / softness_m), axis=0))
+
+
+def _spring_mass(t: np.ndarray, first_landing: float, stride: float, duty: float) -> np.ndarray:
+    """Pelvis height offset for running: sinusoidal compression in stance, ballistic in flight."""
+    stance = duty * stride
+    flight = 0.5 * stride - stance
+    v0 = GRAVITY_MPS2 * flight / 2
+    depth = v0 * stance / np.pi
+    tau = np.mod(t - first_landing, 0.5 * stride)
+    in_stance = tau < stance
+    tf = tau - stance
+    return np.where(in_stance, -depth * np.sin(np.pi * tau / stance), v0 * tf - 0.5 * GRAVITY_MPS2 * tf**2)
+
+
+def _foot_track(t: np.ndarray, side: str, stand: Stance, spots, lifts, lands, params: GaitParams,
+                stride: float, heel_to_ball: np.ndarray) -> FootTrack:
+    """Stance: heel strike rolling onto a flat foot about the heel, flat, then heel-off about the
+    ball. Swing: minimum-jerk from lift-off to the next heel strike with toe clearance."""
+    T = t.size
+    ball_z = stand.ball_height_m(side)
+    ball = np.zeros((T, 3))
+    yaw = np.zeros(T)
+    pitch = np.zeros(T)
+    toe = np.zeros(T)
+    ball[:, 2] = ball_z
+    heel_raise = np.radians(params.heel_raise_deg)
+    strike = np.radians(params.heel_strike_deg)
+    rock = 0.1 * stride
+
+    def rolled_ball(spot, pitch_rad):
+        """Ball position when the foot planted at `spot` is pitched about its heel."""
+        (xy, heading) = spot
+        flat = np.array([xy[0], xy[1], ball_z])
+        r_yaw = Rotation.from_euler("Z", heading)
+        heel = flat - r_yaw.apply(heel_to_ball)
+        return heel + (r_yaw * Rotation.from_euler("Y", np.atleast_1d(pitch_rad)[:, None])).apply(heel_to_ball)
+
+    starts = np.concatenate([[-1.0], lands])
+    ends = np.concatenate([lifts, [t[-1] + 1.0]])
+    for k, (a, b) in enumerate(zip(starts, ends)):
+        m = (t >= a) & (t <= b)
+        ball[m, :2] = spots[k][0]
+        yaw[m] = spots[k][1]
+        if k < len(lifts):  # heel rises over the last 40 % of a stance
+            heel_off = b - 0.4 * params.duty * stride
+            pitch[m] = heel_raise * smoothstep((t[m] - heel_off) / (b - heel_off))
+        if k > 0:  # loading response: the foot rolls down about the heel
+            r = m & (t < a + rock)
+            pitch[r] = -strike * (1 - smoothstep((t[r] - a) / rock))
+            ball[r] = rolled_ball(spots[k], pitch[r])
+    for k, (lo, hi) in enumerate(zip(lifts, lands)):
+        m = (t > lo) & (t < hi)
+        u = (t[m] - lo) / (hi - lo)
+        s = smoothstep(u / 0.85)  # arrive over the landing spot first, then set the foot down
+        (a_xy, a_yaw), (b_xy, b_yaw) = spots[k], spots[k + 1]
+        land = rolled_ball(spots[k + 1], -strike)[0]
+        ball[m, :2] = a_xy + (land[:2] - a_xy) * s[:, None]
+        yaw[m] = a_yaw + (b_yaw - a_yaw) * s
+        lift = np.sin(np.pi * u**0.6) ** 2  # peaks early in swing
+        ball[m, 2] = ball_z + (land[2] - ball_z) * smoothstep(u) + params.clearance_m * lift
+        pitch[m] = heel_raise * (1 - smoothstep(u / params.toe_down_fraction)) - strike * smoothstep((u - 0.45) / 0.55)
+        toe[m] = pitch[m] * smoothstep(u / 0.4)
+    return FootTrack(ball=ball, yaw=yaw, pitch=pitch, toe_pitch=toe)
