@@ -13,6 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.ndimage import gaussian_filter1d, minimum_filter1d
 
 from sim.errors import ConfigError
 from scipy.spatial.transform import Rotation
@@ -48,7 +49,7 @@ class GaitParams:
     clearance_m: float = 0.05
     heel_raise_deg: float = 40.0
     heel_strike_deg: float = 15.0
-    plant_fraction: float = 0.5
+    plant_fraction: float = 0.4
     toe_down_fraction: float = 0.6  # part of the swing over which the raised heel comes down
     running: bool = False
 
@@ -65,6 +66,9 @@ class GaitParams:
             raise ConfigError(f"gait duty={self.duty} is outside [0.3, 0.75]")
         if abs(self.turn_rate_dps) > 90 or abs(self.curve_amplitude_dps) > 90:
             raise ConfigError("gait turn rate above 90 deg/s is not a walk")
+
+
+MAX_PUSH_PITCH = np.radians(55.0)  # heel raise at push-off, within the toes' extension range
 
 
 def _integrate(values: np.ndarray, dt: float) -> np.ndarray:
@@ -89,10 +93,13 @@ def gait_plan(skel: Skeleton, params: GaitParams, duration_s: float, fps: float)
     dt = 1.0 / fps
     swing_start = first + np.arange(n_steps) * stride / 2
     landing = swing_start + swing
-    last_land = landing[-1]
 
-    envelope = ramp(t, first - 0.1, first + 0.75 * stride) * (1 - ramp(t, last_land - 0.6 * stride,
-                                                                      last_land + 0.05))
+    # Speed ramps up over the first steps and is back to zero when the second-to-last foot lands,
+    # so the last step closes the stance under a stationary pelvis.
+    settle = landing[-2]
+    slow_down = (1.5 if params.running else 0.9) * stride
+    accelerate = (1.25 if params.running else 0.75) * stride
+    envelope = ramp(t, first - 0.1, first + accelerate) * (1 - ramp(t, settle - slow_down, settle))
     omega = np.radians(params.turn_rate_dps + params.curve_amplitude_dps
                        * np.sin(2 * np.pi * t / params.curve_period_s)) * envelope
     face = _integrate(omega, dt)
@@ -142,30 +149,41 @@ def gait_plan(skel: Skeleton, params: GaitParams, duration_s: float, fps: float)
     pitch = np.radians(params.trunk_lean_deg) * envelope + np.radians(STAND_PITCH_DEG)
     rotation = pelvis_rotation(face + yaw_osc, pitch, roll)
 
-    # Only stance legs hold the pelvis up; a swing leg that falls short simply flexes less.
-    reach, swinging = [], {}
+    # Only weight-bearing legs hold the pelvis up. A leg in pre-swing (double support before its
+    # lift-off) pushes off instead: its heel rises as far as the pelvis demands. A swing leg that
+    # falls short is pulled in.
+    reach, swinging, pre_swing = [], {}, {}
     for side, parity in (("r", 0), ("l", 1)):
         h = max_pelvis_height(skel, side, pelvis_xy, rotation, ankle_positions(skel, side, feet[side]),
                               margin=params.leg_extension)
         in_swing = np.zeros(T, bool)
-        for lo, hi in zip(swing_start[parity::2], landing[parity::2]):
-            in_swing |= (t > lo) & (t < hi)
-        reach.append(np.where(in_swing, np.inf, h))
-        swinging[side] = in_swing
+        pushing = np.zeros(T, bool)
+        for j in range(parity, n_steps, 2):
+            in_swing |= (t > swing_start[j]) & (t < landing[j])
+            if j > 0:
+                pushing |= (t > landing[j - 1]) & (t <= swing_start[j])
+        # A pushing leg limits the pelvis only once its heel is fully raised.
+        raised = FootTrack(feet[side].ball, feet[side].yaw, np.full(T, MAX_PUSH_PITCH), feet[side].toe_pitch)
+        h_push = max_pelvis_height(skel, side, pelvis_xy, rotation, ankle_positions(skel, side, raised),
+                                   margin=params.leg_extension)
+        reach.append(np.where(in_swing, np.inf, np.where(pushing, np.maximum(h, h_push), h)))
+        swinging[side], pre_swing[side] = in_swing, pushing
+    ceiling = smooth_lower_envelope(np.minimum(np.minimum(*reach), stand.pelvis_height_m), fps)
     if params.running:
         shape = _spring_mass(t, landing[0], stride, params.duty)
         steady = envelope > 0.99
-        base = np.min((np.minimum(*reach) - shape)[steady]) - 0.004
+        base = np.min((ceiling - shape)[steady]) - 0.002
         run_z = np.minimum(base, stand.pelvis_height_m) + shape
-        z = (1 - envelope) * stand.pelvis_height_m + envelope * run_z
-        z = np.minimum(z, np.minimum(*reach) - 0.001)
+        z = np.minimum((1 - envelope) * stand.pelvis_height_m + envelope * run_z, ceiling)
     else:
-        # Inverted pendulum: the pelvis rides on the arcs of the legs, never above standing height.
-        walk_z = soft_min([np.full(T, stand.pelvis_height_m - 0.012), *reach], 0.012)
-        z = np.minimum((1 - envelope) * stand.pelvis_height_m + envelope * walk_z, np.minimum(*reach))
+        # Inverted pendulum: the pelvis rides on the arcs of the stance legs.
+        z = np.minimum(ceiling, stand.pelvis_height_m - 0.012 * envelope)
 
     pelvis_pos = np.column_stack([pelvis_xy, z])
-    for side in ("l", "r"):
+    for side, parity in (("r", 0), ("l", 1)):
+        _swing_with_pelvis(feet[side], pelvis_pos, face, t, swing_start[parity::2], landing[parity::2])
+        _push_off(skel, side, feet[side], pelvis_pos, rotation, pre_swing[side], t,
+                  swing_start[parity::2], landing[parity::2], params.leg_extension)
         _keep_swing_reachable(skel, side, feet[side], pelvis_pos, rotation, swinging[side])
     plan = BodyPlan(fps=fps, pelvis_pos=pelvis_pos, pelvis_yaw=face + yaw_osc,
                     pelvis_pitch=pitch, pelvis_roll=roll, feet=feet)
@@ -186,23 +204,84 @@ def gait_plan(skel: Skeleton, params: GaitParams, duration_s: float, fps: float)
     return plan
 
 
+def _swing_with_pelvis(track: FootTrack, pelvis_pos: np.ndarray, heading: np.ndarray, t: np.ndarray,
+                       lifts: np.ndarray, lands: np.ndarray) -> None:
+    """Mid-swing, carry the foot along with the pelvis: blend the world-planned horizontal path
+    with one interpolated in the pelvis's heading frame between the (reachable) lift-off and
+    landing points, so the leg can reach it; the ends stay world-planned (smooth velocities)."""
+    c, s = np.cos(heading), np.sin(heading)
+    for lo, hi in zip(lifts, lands):
+        m = (t > lo) & (t < hi)
+        if not m.any():
+            continue
+        k0 = int(np.searchsorted(t, lo, side="right")) - 1
+        k1 = min(int(np.searchsorted(t, hi)), t.size - 1)
+
+        def rel(k):  # ball relative to the pelvis, in the pelvis heading frame
+            d = track.ball[k, :2] - pelvis_pos[k, :2]
+            return np.array([c[k] * d[0] + s[k] * d[1], -s[k] * d[0] + c[k] * d[1]])
+
+        u = (t[m] - lo) / (hi - lo)
+        r = rel(k0) + (rel(k1) - rel(k0)) * smoothstep(u / 0.85)[:, None]
+        carried = pelvis_pos[m, :2] + np.stack([c[m] * r[:, 0] - s[m] * r[:, 1],
+                                                s[m] * r[:, 0] + c[m] * r[:, 1]], axis=1)
+        w = (smoothstep(u / 0.3) * (1 - smoothstep((u - 0.55) / 0.3)))[:, None]
+        track.ball[m, :2] = (1 - w) * track.ball[m, :2] + w * carried
+
+
+def _push_off(skel: Skeleton, side: str, track: FootTrack, pelvis_pos: np.ndarray, rotation,
+              pushing: np.ndarray, t: np.ndarray, lifts: np.ndarray, lands: np.ndarray,
+              extension: float) -> None:
+    """Raise the heel (pitch about the ball) in pre-swing until the ankle is within reach, and
+    carry the extra pitch smoothly into the following swing."""
+    idx = np.flatnonzero(pushing)
+    if idx.size == 0:
+        return
+    hip = pelvis_pos[idx] + rotation[idx].apply(skel.offsets_m[JOINT_INDEX[f"{side}_hip"]])
+    limit = extension * max_reach_m(skel, side)
+    extra = np.radians(np.arange(0.0, 60.01, 0.25))
+    best = np.full(idx.size, extra[-1])
+    for e in extra[::-1]:  # smallest extra pitch that reaches
+        pitch = np.minimum(track.pitch[idx] + e, MAX_PUSH_PITCH)
+        probe = FootTrack(track.ball[idx], track.yaw[idx], pitch, track.toe_pitch[idx])
+        ok = np.linalg.norm(ankle_positions(skel, side, probe) - hip, axis=1) <= limit
+        best[ok] = e
+    extra_pitch = np.zeros(t.size)
+    extra_pitch[idx] = best
+    for lo, hi in zip(lifts, lands):  # fade the extra pitch over the first part of the swing
+        k = int(np.searchsorted(t, lo, side="right")) - 1
+        if k < 0 or extra_pitch[k] == 0.0:
+            continue
+        m = (t > lo) & (t < hi)
+        extra_pitch[m] = extra_pitch[k] * (1 - smoothstep((t[m] - lo) / (0.6 * (hi - lo))))
+    track.pitch[:] = np.minimum(track.pitch + extra_pitch, np.maximum(track.pitch, MAX_PUSH_PITCH))
+
+
 def _keep_swing_reachable(skel: Skeleton, side: str, track: FootTrack, pelvis_pos: np.ndarray,
-                          rotation, in_swing: np.ndarray, fraction: float = 0.97) -> None:
-    """Pull a swinging foot back toward the hip where its planned path is out of the leg's reach
-    (at the start and end of a gait the pelvis lags the feet); stance feet are never moved."""
+                          rotation, in_swing: np.ndarray, fraction: float = 0.995) -> None:
+    """Lift a swinging foot where its planned path is out of the leg's reach (the knee then
+    flexes more, as it does); if lifting cannot help, pull it toward the hip. Stance feet stay."""
     hip = pelvis_pos + rotation.apply(skel.offsets_m[JOINT_INDEX[f"{side}_hip"]])
-    d = ankle_positions(skel, side, track) - hip
-    dist = np.linalg.norm(d, axis=1)
     limit = fraction * max_reach_m(skel, side)
+    d = ankle_positions(skel, side, track) - hip
+    horiz = np.linalg.norm(d[:, :2], axis=1)
+    lowest = -np.sqrt(np.maximum(limit**2 - horiz**2, 0.0))  # lowest reachable ankle below the hip
+    lift = np.where(in_swing, np.maximum(lowest - d[:, 2], 0.0), 0.0)
+    track.ball[:, 2] += lift
+    d[:, 2] += lift
+    dist = np.linalg.norm(d, axis=1)
     over = in_swing & (dist > limit)
     track.ball[over] -= d[over] * (1 - limit / dist[over])[:, None]
 
 
-def soft_min(curves: list[np.ndarray], softness_m: float) -> np.ndarray:
-    """Smooth lower envelope of curves (never above their minimum)."""
-    stack = np.stack(curves)
-    low = stack.min(axis=0)
-    return low - softness_m * np.log(np.sum(np.exp(-(stack - low) / softness_m), axis=0))
+def smooth_lower_envelope(curve: np.ndarray, fps: float, window_s: float = 0.25) -> np.ndarray:
+    """A smooth curve that never exceeds `curve`: a running minimum over the window, then a
+    Gaussian blur whose support is half the window (each output averages values that are all
+    below the input at that instant)."""
+    w = max(3, int(round(window_s * fps)) | 1)
+    eroded = minimum_filter1d(curve, size=w, mode="nearest")
+    sigma = w / 6.0
+    return gaussian_filter1d(eroded, sigma=sigma, truncate=(w // 2) / sigma, mode="nearest")
 
 
 def _spring_mass(t: np.ndarray, first_landing: float, stride: float, duty: float) -> np.ndarray:
@@ -252,6 +331,7 @@ def _foot_track(t: np.ndarray, side: str, stand: Stance, spots, lifts, lands, pa
         if k > 0:  # loading response: the foot rolls down about the heel
             r = m & (t < a + rock)
             pitch[r] = -strike * (1 - smoothstep((t[r] - a) / rock))
+            toe[r] = pitch[r]
             ball[r] = rolled_ball(spots[k], pitch[r])
     for k, (lo, hi) in enumerate(zip(lifts, lands)):
         m = (t > lo) & (t < hi)
