@@ -28,6 +28,7 @@ class FootTrack:
     yaw: np.ndarray
     pitch: np.ndarray
     toe_pitch: np.ndarray
+    swing: np.ndarray | None = None  # (T,) bool: frames the solver fills in joint space
 
 
 @dataclass
@@ -41,6 +42,7 @@ class BodyPlan:
     pelvis_roll: np.ndarray  # (T,) rad, + drops the right side
     feet: dict[str, FootTrack]  # "l", "r"
     angles_deg: dict[str, np.ndarray] = field(default_factory=dict)  # joint -> (T, 3) hinge angles
+    swing_knee_deg: float = 60.0  # peak knee flexion of a swinging leg
 
     @property
     def num_frames(self) -> int:
@@ -152,7 +154,99 @@ def solve(plan: BodyPlan, skel: Skeleton) -> tuple[np.ndarray, np.ndarray]:
     for side in ("l", "r"):
         for name, mats in solve_leg(skel, side, plan.pelvis_pos, pelvis_m, plan.feet[side]).items():
             local[:, JOINT_INDEX[name]] = matrix_to_quat(mats)
+        if plan.feet[side].swing is not None:
+            _swing_in_joint_space(skel, plan, local, side)
     return local, plan.pelvis_pos.copy()
+
+
+_LEG_JOINTS = ("hip", "knee", "ankle", "foot")
+MIN_TOE_CLEARANCE_M = 0.01
+SWING_DORSIFLEXION_DEG = 25.0
+
+
+def _hermite5(p0, v0, a0, p1, v1, a1, u):
+    """Quintic Hermite between p0 -> p1 matching slopes v and second derivatives a (per unit u)
+    at both ends, so a joined trajectory is continuous up to acceleration."""
+    u = u[:, None]
+    u2, u3, u4, u5 = u**2, u**3, u**4, u**5
+    h0 = 1 - 10 * u3 + 15 * u4 - 6 * u5
+    h1 = u - 6 * u3 + 8 * u4 - 3 * u5
+    h2 = 0.5 * (u2 - 3 * u3 + 3 * u4 - u5)
+    h3 = 10 * u3 - 15 * u4 + 6 * u5
+    h4 = -4 * u3 + 7 * u4 - 3 * u5
+    h5 = 0.5 * (u3 - 2 * u4 + u5)
+    return h0 * p0 + h1 * v0 + h2 * a0 + h3 * p1 + h4 * v1 + h5 * a1
+
+
+def _bump(u: np.ndarray) -> np.ndarray:
+    """0 -> 1 -> 0 on [0, 1] with zero slope and curvature at both ends."""
+    return np.sin(np.pi * np.clip(u, 0.0, 1.0)) ** 2
+
+
+def _intervals(mask: np.ndarray) -> list[tuple[int, int]]:
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], mask.astype(int), [0]])))
+    return list(zip(edges[::2], edges[1::2]))  # [start, stop)
+
+
+def _swing_in_joint_space(skel: Skeleton, plan: BodyPlan, local: np.ndarray, side: str) -> None:
+    """Replace a swinging leg's IK by smooth joint trajectories: each hinge angle follows a cubic
+    Hermite from lift-off to touch-down matching the stance angles and rates at both ends, plus a
+    knee flexion (and matching ankle) bump peaking mid-swing. The knee bump grows where a foot
+    would pass closer than MIN_TOE_CLEARANCE_M to the floor."""
+    from sim.kinematics import foot_point_positions, forward_kinematics  # avoid an import cycle
+
+    T = local.shape[0]
+    fps = plan.fps
+    names = [f"{side}_{j}" for j in _LEG_JOINTS]
+    ids = [JOINT_INDEX[n] for n in names]
+    orders = [JOINT_LIMITS[n].order for n in names]
+    limits = [np.radians(JOINT_LIMITS[n].ranges_in_order_deg()) for n in names]
+    angles = [Rotation.from_quat(local[:, i], scalar_first=True).as_euler(o) for i, o in zip(ids, orders)]
+    base = [a.copy() for a in angles]
+    knee_axis = orders[1].index("Y")
+    ankle_axis = orders[2].index("Y")
+    spans = []
+    for start, stop in _intervals(plan.feet[side].swing):
+        a, b = start - 1, stop  # last stance frame before, first stance frame after
+        if a < 2 or b > T - 3:
+            continue
+        n = b - a
+        u = np.arange(1, n) / n
+        for ang, src in zip(base, angles):  # rates of the stance ends, per unit u
+            v0 = (src[a] - src[a - 1]) * n
+            v1 = (src[b + 1] - src[b]) * n
+            ang[a + 1:b] = _hermite5(src[a], v0, 0.0, src[b], v1, 0.0, u)
+        spans.append((a, b, u))
+    hip_axis = orders[0].index("Y")
+    early = {a: _bump(u**0.85) for a, b, u in spans}  # peaks 40 % into the swing
+    knee_bump = {a: max(0.0, plan.swing_knee_deg
+                        - np.degrees(base[1][a + 1:b, knee_axis][np.argmax(early[a])]))
+                 for a, b, u in spans}
+    hip_bump = {a: 10.0 for a, b, u in spans}
+    for _ in range(12):
+        for a, b, u in spans:
+            for ang, smooth in zip(angles, base):
+                ang[a + 1:b] = smooth[a + 1:b]
+            angles[1][a + 1:b, knee_axis] += np.radians(knee_bump[a]) * early[a]
+            angles[0][a + 1:b, hip_axis] -= np.radians(hip_bump[a]) * _bump(u)
+            # the foot comes up to neutral early in the swing, for toe clearance
+            angles[2][a + 1:b, ankle_axis] -= np.radians(SWING_DORSIFLEXION_DEG) * early[a]
+            for ang, lim in zip(angles, limits):  # the humanoid's joints stop at their ranges
+                ang[a + 1:b] = np.clip(ang[a + 1:b], lim[:, 0], lim[:, 1])
+            for i, o, ang in zip(ids, orders, angles):
+                local[a + 1:b, i] = quat(Rotation.from_euler(o, ang[a + 1:b]))
+        glob, pos = forward_kinematics(skel, plan.pelvis_pos, local)
+        soles = foot_point_positions(skel, glob, pos)
+        low = np.minimum(soles[f"{side}_heel"][:, 2], soles[f"{side}_ball"][:, 2])
+        # clearance counts mid-swing; near lift-off and touch-down the foot is meant to be low
+        need = {a: np.where((u > 0.15) & (u < 0.75), MIN_TOE_CLEARANCE_M, np.where(u < 0.97, 0.0, -1.0))
+                for a, b, u in spans}
+        short = [(a, b) for a, b, u in spans if np.any(low[a + 1:b] < need[a])]
+        if not short:
+            break
+        for a, b in short:  # late-swing clearance comes mostly from hip flexion
+            knee_bump[a] += 3.0
+            hip_bump[a] += 5.0
 
 
 def smoothstep(u: np.ndarray) -> np.ndarray:

@@ -53,7 +53,8 @@ def _walk_params(rng: np.random.Generator, speed_mps, step_length_m, **kw) -> Ga
     if step_length_m is None:  # cadence 1.7-2.0 steps/s
         step_length_m = speed / float(rng.uniform(1.7, 2.0))
     style = dict(arm_swing_deg=float(rng.uniform(14, 26)), elbow_flex_deg=float(rng.uniform(10, 25)),
-                 trunk_lean_deg=float(rng.uniform(2, 6)), sway_m=float(rng.uniform(0.012, 0.03)))
+                 trunk_lean_deg=float(rng.uniform(2, 6)), sway_m=float(rng.uniform(0.012, 0.03)),
+                 swing_knee_deg=float(rng.uniform(57, 65)))
     style.update(kw)
     return GaitParams(speed_mps=speed, step_length_m=float(step_length_m), **style)
 
@@ -92,25 +93,25 @@ def side_step(skel, rng, fps, duration_s, speed_mps=None, step_length_m=None, di
     return gait_plan(skel, p, duration_s, fps)
 
 
-def _run_params(rng, speed, step, lo, hi, cadence, duty, **kw) -> GaitParams:
+def _run_params(rng, speed, step, lo, hi, cadence, duty, knee, **kw) -> GaitParams:
     v = float(rng.uniform(lo, hi)) if speed is None else float(speed)
     step = v / float(rng.uniform(*cadence)) if step is None else float(step)
     return GaitParams(speed_mps=v, step_length_m=step, duty=duty, running=True,
                       arm_swing_deg=float(rng.uniform(25, 35)), elbow_flex_deg=float(rng.uniform(65, 85)),
-                      trunk_lean_deg=float(rng.uniform(6, 10)), sway_m=0.01, clearance_m=0.12,
-                      heel_raise_deg=45.0, heel_strike_deg=5.0, leg_extension=1.0, toe_down_fraction=0.95, plant_fraction=0.35,
+                      trunk_lean_deg=float(rng.uniform(6, 10)), sway_m=0.01, swing_knee_deg=float(rng.uniform(*knee)),
+                      heel_raise_deg=45.0, heel_strike_deg=5.0, leg_extension=0.985, plant_fraction=0.35,
                       **kw)
 
 
 def jog(skel, rng, fps, duration_s, speed_mps=None, step_length_m=None, turn_rate_dps=0.0):
     """Jogging (2.0-2.6 m/s) with a short flight phase."""
-    return gait_plan(skel, _run_params(rng, speed_mps, step_length_m, 2.0, 2.6, (2.6, 2.9), 0.42,
+    return gait_plan(skel, _run_params(rng, speed_mps, step_length_m, 2.0, 2.6, (2.6, 2.9), 0.42, (85, 95),
                                        turn_rate_dps=float(turn_rate_dps)), duration_s, fps)
 
 
 def run(skel, rng, fps, duration_s, speed_mps=None, step_length_m=None, turn_rate_dps=0.0):
     """Running (2.8-3.4 m/s) with a ballistic flight phase."""
-    return gait_plan(skel, _run_params(rng, speed_mps, step_length_m, 2.8, 3.4, (2.9, 3.2), 0.36,
+    return gait_plan(skel, _run_params(rng, speed_mps, step_length_m, 2.8, 3.4, (2.9, 3.2), 0.36, (95, 110),
                                        turn_rate_dps=float(turn_rate_dps)), duration_s, fps)
 
 

@@ -46,11 +46,11 @@ class GaitParams:
     trunk_lean_deg: float = 4.0
     leg_extension: float = 0.99
     sway_m: float = 0.02
-    clearance_m: float = 0.05
-    heel_raise_deg: float = 40.0
+    swing_knee_deg: float = 60.0  # peak knee flexion in swing
+    heel_raise_deg: float = 55.0
+    bounce_m: float = 0.045  # pelvis rise and fall per step, walking
     heel_strike_deg: float = 15.0
     plant_fraction: float = 0.4
-    toe_down_fraction: float = 0.6  # part of the swing over which the raised heel comes down
     running: bool = False
 
     def validate(self) -> None:
@@ -68,7 +68,7 @@ class GaitParams:
             raise ConfigError("gait turn rate above 90 deg/s is not a walk")
 
 
-MAX_PUSH_PITCH = np.radians(55.0)  # heel raise at push-off, within the toes' extension range
+MAX_PUSH_PITCH = np.radians(62.0)  # heel raise at push-off, within the toes' extension range
 
 
 def _integrate(values: np.ndarray, dt: float) -> np.ndarray:
@@ -168,7 +168,8 @@ def gait_plan(skel: Skeleton, params: GaitParams, duration_s: float, fps: float)
                                    margin=params.leg_extension)
         reach.append(np.where(in_swing, np.inf, np.where(pushing, np.maximum(h, h_push), h)))
         swinging[side], pre_swing[side] = in_swing, pushing
-    ceiling = smooth_lower_envelope(np.minimum(np.minimum(*reach), stand.pelvis_height_m), fps)
+    raw_ceiling = np.minimum(np.minimum(*reach), stand.pelvis_height_m)
+    ceiling = smooth_lower_envelope(raw_ceiling, fps)
     if params.running:
         shape = _spring_mass(t, landing[0], stride, params.duty)
         steady = envelope > 0.99
@@ -176,17 +177,20 @@ def gait_plan(skel: Skeleton, params: GaitParams, duration_s: float, fps: float)
         run_z = np.minimum(base, stand.pelvis_height_m) + shape
         z = np.minimum((1 - envelope) * stand.pelvis_height_m + envelope * run_z, ceiling)
     else:
-        # Inverted pendulum: the pelvis rides on the arcs of the stance legs.
-        z = np.minimum(ceiling, stand.pelvis_height_m - 0.012 * envelope)
+        # The pelvis bobs once per step, lowest at heel strike, as high as the stance legs allow.
+        bob = 0.5 * params.bounce_m * (1 - np.cos(2 * np.pi * (t - landing[0]) / (0.5 * stride)))
+        steady = envelope > 0.99
+        top = np.min((raw_ceiling + params.bounce_m - bob)[steady]) if steady.any() else stand.pelvis_height_m
+        top = min(top, stand.pelvis_height_m - 0.01)
+        walk_z = top - params.bounce_m + bob
+        z = np.minimum((1 - envelope) * stand.pelvis_height_m + envelope * walk_z, ceiling)
 
     pelvis_pos = np.column_stack([pelvis_xy, z])
     for side, parity in (("r", 0), ("l", 1)):
-        _swing_with_pelvis(feet[side], pelvis_pos, face, t, swing_start[parity::2], landing[parity::2])
-        _push_off(skel, side, feet[side], pelvis_pos, rotation, pre_swing[side], t,
-                  swing_start[parity::2], landing[parity::2], params.leg_extension)
-        _keep_swing_reachable(skel, side, feet[side], pelvis_pos, rotation, swinging[side])
+        _push_off(skel, side, feet[side], pelvis_pos, rotation, pre_swing[side], params.leg_extension)
+        feet[side].swing = swinging[side]
     plan = BodyPlan(fps=fps, pelvis_pos=pelvis_pos, pelvis_yaw=face + yaw_osc,
-                    pelvis_pitch=pitch, pelvis_roll=roll, feet=feet)
+                    pelvis_pitch=pitch, pelvis_roll=roll, feet=feet, swing_knee_deg=params.swing_knee_deg)
     arms_down(plan)
     phase = 2 * np.pi * (t - landing[1]) / stride  # left heel strike at phase 0
     swing_amp = params.arm_swing_deg * envelope * (0.3 if abs(params.direction_deg) > 45 else 1.0)
@@ -204,36 +208,9 @@ def gait_plan(skel: Skeleton, params: GaitParams, duration_s: float, fps: float)
     return plan
 
 
-def _swing_with_pelvis(track: FootTrack, pelvis_pos: np.ndarray, heading: np.ndarray, t: np.ndarray,
-                       lifts: np.ndarray, lands: np.ndarray) -> None:
-    """Mid-swing, carry the foot along with the pelvis: blend the world-planned horizontal path
-    with one interpolated in the pelvis's heading frame between the (reachable) lift-off and
-    landing points, so the leg can reach it; the ends stay world-planned (smooth velocities)."""
-    c, s = np.cos(heading), np.sin(heading)
-    for lo, hi in zip(lifts, lands):
-        m = (t > lo) & (t < hi)
-        if not m.any():
-            continue
-        k0 = int(np.searchsorted(t, lo, side="right")) - 1
-        k1 = min(int(np.searchsorted(t, hi)), t.size - 1)
-
-        def rel(k):  # ball relative to the pelvis, in the pelvis heading frame
-            d = track.ball[k, :2] - pelvis_pos[k, :2]
-            return np.array([c[k] * d[0] + s[k] * d[1], -s[k] * d[0] + c[k] * d[1]])
-
-        u = (t[m] - lo) / (hi - lo)
-        r = rel(k0) + (rel(k1) - rel(k0)) * smoothstep(u / 0.85)[:, None]
-        carried = pelvis_pos[m, :2] + np.stack([c[m] * r[:, 0] - s[m] * r[:, 1],
-                                                s[m] * r[:, 0] + c[m] * r[:, 1]], axis=1)
-        w = (smoothstep(u / 0.3) * (1 - smoothstep((u - 0.55) / 0.3)))[:, None]
-        track.ball[m, :2] = (1 - w) * track.ball[m, :2] + w * carried
-
-
 def _push_off(skel: Skeleton, side: str, track: FootTrack, pelvis_pos: np.ndarray, rotation,
-              pushing: np.ndarray, t: np.ndarray, lifts: np.ndarray, lands: np.ndarray,
-              extension: float) -> None:
-    """Raise the heel (pitch about the ball) in pre-swing until the ankle is within reach, and
-    carry the extra pitch smoothly into the following swing."""
+              pushing: np.ndarray, extension: float) -> None:
+    """Raise the heel (pitch about the ball) in pre-swing until the ankle is within reach."""
     idx = np.flatnonzero(pushing)
     if idx.size == 0:
         return
@@ -246,32 +223,7 @@ def _push_off(skel: Skeleton, side: str, track: FootTrack, pelvis_pos: np.ndarra
         probe = FootTrack(track.ball[idx], track.yaw[idx], pitch, track.toe_pitch[idx])
         ok = np.linalg.norm(ankle_positions(skel, side, probe) - hip, axis=1) <= limit
         best[ok] = e
-    extra_pitch = np.zeros(t.size)
-    extra_pitch[idx] = best
-    for lo, hi in zip(lifts, lands):  # fade the extra pitch over the first part of the swing
-        k = int(np.searchsorted(t, lo, side="right")) - 1
-        if k < 0 or extra_pitch[k] == 0.0:
-            continue
-        m = (t > lo) & (t < hi)
-        extra_pitch[m] = extra_pitch[k] * (1 - smoothstep((t[m] - lo) / (0.6 * (hi - lo))))
-    track.pitch[:] = np.minimum(track.pitch + extra_pitch, np.maximum(track.pitch, MAX_PUSH_PITCH))
-
-
-def _keep_swing_reachable(skel: Skeleton, side: str, track: FootTrack, pelvis_pos: np.ndarray,
-                          rotation, in_swing: np.ndarray, fraction: float = 0.995) -> None:
-    """Lift a swinging foot where its planned path is out of the leg's reach (the knee then
-    flexes more, as it does); if lifting cannot help, pull it toward the hip. Stance feet stay."""
-    hip = pelvis_pos + rotation.apply(skel.offsets_m[JOINT_INDEX[f"{side}_hip"]])
-    limit = fraction * max_reach_m(skel, side)
-    d = ankle_positions(skel, side, track) - hip
-    horiz = np.linalg.norm(d[:, :2], axis=1)
-    lowest = -np.sqrt(np.maximum(limit**2 - horiz**2, 0.0))  # lowest reachable ankle below the hip
-    lift = np.where(in_swing, np.maximum(lowest - d[:, 2], 0.0), 0.0)
-    track.ball[:, 2] += lift
-    d[:, 2] += lift
-    dist = np.linalg.norm(d, axis=1)
-    over = in_swing & (dist > limit)
-    track.ball[over] -= d[over] * (1 - limit / dist[over])[:, None]
+    track.pitch[idx] = np.minimum(track.pitch[idx] + best, np.maximum(track.pitch[idx], MAX_PUSH_PITCH))
 
 
 def smooth_lower_envelope(curve: np.ndarray, fps: float, window_s: float = 0.25) -> np.ndarray:
@@ -299,7 +251,7 @@ def _spring_mass(t: np.ndarray, first_landing: float, stride: float, duty: float
 def _foot_track(t: np.ndarray, side: str, stand: Stance, spots, lifts, lands, params: GaitParams,
                 stride: float, heel_to_ball: np.ndarray) -> FootTrack:
     """Stance: heel strike rolling onto a flat foot about the heel, flat, then heel-off about the
-    ball. Swing: minimum-jerk from lift-off to the next heel strike with toe clearance."""
+    ball. Swing frames are marked; the solver fills them in joint space."""
     T = t.size
     ball_z = stand.ball_height_m(side)
     ball = np.zeros((T, 3))
@@ -333,16 +285,14 @@ def _foot_track(t: np.ndarray, side: str, stand: Stance, spots, lifts, lands, pa
             pitch[r] = -strike * (1 - smoothstep((t[r] - a) / rock))
             toe[r] = pitch[r]
             ball[r] = rolled_ball(spots[k], pitch[r])
-    for k, (lo, hi) in enumerate(zip(lifts, lands)):
+    for k, (lo, hi) in enumerate(zip(lifts, lands)):  # swing: a placeholder path, see body_plan
         m = (t > lo) & (t < hi)
-        u = (t[m] - lo) / (hi - lo)
-        s = smoothstep(u / 0.85)  # arrive over the landing spot first, then set the foot down
+        u = smoothstep((t[m] - lo) / (hi - lo))
         (a_xy, a_yaw), (b_xy, b_yaw) = spots[k], spots[k + 1]
         land = rolled_ball(spots[k + 1], -strike)[0]
-        ball[m, :2] = a_xy + (land[:2] - a_xy) * s[:, None]
-        yaw[m] = a_yaw + (b_yaw - a_yaw) * s
-        lift = np.sin(np.pi * u**0.6) ** 2  # peaks early in swing
-        ball[m, 2] = ball_z + (land[2] - ball_z) * smoothstep(u) + params.clearance_m * lift
-        pitch[m] = heel_raise * (1 - smoothstep(u / params.toe_down_fraction)) - strike * smoothstep((u - 0.45) / 0.55)
-        toe[m] = pitch[m] * smoothstep(u / 0.4)
+        ball[m, :2] = a_xy + (land[:2] - a_xy) * u[:, None]
+        ball[m, 2] = ball_z + (land[2] - ball_z) * u
+        yaw[m] = a_yaw + (b_yaw - a_yaw) * u
+        pitch[m] = heel_raise * (1 - u) - strike * u
+        toe[m] = pitch[m]
     return FootTrack(ball=ball, yaw=yaw, pitch=pitch, toe_pitch=toe)

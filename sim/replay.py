@@ -1,0 +1,139 @@
+"""Kinematic replay: drive the MuJoCo humanoid through a motion and read its sensors.
+
+Velocities and accelerations come from finite differences of qpos with `mj_differentiatePos`
+(half-step velocities, so qacc is the compact second difference), then `mj_inverse` evaluates the
+model at (qpos, qvel, qacc) so the accelerometers see the true accelerations; `mj_forward` would
+overwrite qacc with free-fall dynamics (FACTS.md section 3).
+"""
+
+from __future__ import annotations
+
+from importlib import metadata
+
+import mujoco
+import numpy as np
+
+from sim import anatomy
+from sim.frames import GRAVITY_VECTOR_MPS2, quat_rotate
+from sim.humanoid import SENSOR_DIM, Humanoid, build_world, qpos_from_pose
+from sim.kinematics import attached_points, foot_contacts
+from sim.motion import Motion
+from sim.recording import SCHEMA_VERSION, Recording
+from sim.skeleton import JOINT_INDEX, Skeleton
+
+_PACKAGES = ("mujoco", "dm-control", "numpy", "scipy", "torch", "pytorch-kinematics")
+
+
+def package_versions() -> dict[str, str]:
+    out = {}
+    for name in _PACKAGES:
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = "absent"
+    return out
+
+
+def finite_differences(model: mujoco.MjModel, qpos: np.ndarray, fps: float
+                       ) -> tuple[np.ndarray, np.ndarray]:
+    """qvel and qacc (T, nv): central velocity from two half-step velocities, and their difference."""
+    T = qpos.shape[0]
+    dt = 1.0 / fps
+    half = np.empty((T - 1, model.nv))
+    for k in range(T - 1):
+        mujoco.mj_differentiatePos(model, half[k], dt, qpos[k], qpos[k + 1])
+    qvel = np.empty((T, model.nv))
+    qvel[1:-1] = 0.5 * (half[1:] + half[:-1])
+    qvel[0], qvel[-1] = half[0], half[-1]
+    qacc = np.empty((T, model.nv))
+    qacc[1:-1] = (half[1:] - half[:-1]) / dt
+    qacc[0], qacc[-1] = qacc[1] if T > 2 else 0.0, qacc[-2] if T > 2 else 0.0
+    return qvel, qacc
+
+
+class Replayer:
+    """Builds the world for one subject once and replays motions through it."""
+
+    def __init__(self, humanoid: Humanoid | None = None, skeleton: Skeleton | None = None):
+        self.humanoid = humanoid or build_world(skeleton)
+        self.data = mujoco.MjData(self.humanoid.model)
+        self._surface_bodies, self._surface_offsets = anatomy.surface_points(self.humanoid.skeleton)
+
+    def replay(self, motion: Motion, imu_rate_hz: float | None = None) -> Recording:
+        if imu_rate_hz is not None and abs(imu_rate_hz - motion.fps) > 1e-9:
+            motion = motion.resample(imu_rate_hz)
+        h, m, d = self.humanoid, self.humanoid.model, self.data
+        if motion.shape != h.skeleton.shape:
+            raise ValueError(f"motion '{motion.name}' was made for {motion.shape}, the humanoid is "
+                             f"{h.skeleton.shape}; build the Replayer with Skeleton(motion.shape)")
+        T = motion.num_frames
+        qpos = qpos_from_pose(h, motion.root_pos_m, motion.local_quats[:, 0], motion.local_quats)
+        qvel, qacc = finite_differences(m, qpos, motion.fps)
+        sensordata = np.empty((T, m.nsensordata))
+        xpos = np.empty((T, m.nbody, 3))
+        xquat = np.empty((T, m.nbody, 4))
+        site_xpos = np.empty((T, m.nsite, 3))
+        for k in range(T):
+            d.qpos[:] = qpos[k]
+            d.qvel[:] = qvel[k]
+            d.qacc[:] = qacc[k]
+            mujoco.mj_inverse(m, d)
+            sensordata[k] = d.sensordata
+            xpos[k] = d.xpos
+            xquat[k] = d.xquat
+            site_xpos[k] = d.site_xpos
+        return self._assemble(motion, qpos, qvel, qacc, sensordata, xpos, xquat, site_xpos)
+
+    def _sensor(self, sensordata: np.ndarray, kind: str) -> np.ndarray:
+        adr = self.humanoid.sensor_adr[kind][:, None] + np.arange(SENSOR_DIM[kind])[None, :]
+        return sensordata[:, adr]
+
+    def _assemble(self, motion, qpos, qvel, qacc, sensordata, xpos, xquat, site_xpos) -> Recording:
+        h = self.humanoid
+        skel = h.skeleton
+        joint_pos = xpos[:, h.body_ids]
+        joint_quat = xquat[:, h.body_ids]
+        accel = self._sensor(sensordata, "accelerometer")
+        quat_ideal = self._sensor(sensordata, "framequat")
+        free_accel = quat_rotate(quat_ideal, accel) + GRAVITY_VECTOR_MPS2
+        surface = attached_points(joint_quat, joint_pos, self._surface_bodies, self._surface_offsets)
+        streams = {
+            "time_s": np.arange(motion.num_frames) / motion.fps,
+            "imu_accel_ideal_mps2": accel,
+            "imu_gyro_ideal_radps": self._sensor(sensordata, "gyro"),
+            "imu_quat_ideal": quat_ideal,
+            "imu_mag_ideal_ut": self._sensor(sensordata, "magnetometer"),
+            "imu_orientation": quat_ideal.copy(),
+            "imu_free_accel_mps2": free_accel,
+            "gt_root_pos_m": joint_pos[:, JOINT_INDEX["pelvis"]].copy(),
+            "gt_root_quat": joint_quat[:, JOINT_INDEX["pelvis"]].copy(),
+            "gt_joint_local_quat": motion.local_quats.copy(),
+            "gt_joint_global_quat": joint_quat,
+            "gt_joint_pos_m": joint_pos,
+            "gt_foot_contact": foot_contacts(skel, joint_quat, joint_pos, motion.fps),
+            "gt_landmark_pos_m": site_xpos[:, h.landmark_site_ids],
+            "gt_surface_pos_m": surface.astype(np.float32),
+            "gt_imu_pos_m": site_xpos[:, h.imu_site_ids],
+            "gt_qpos": qpos,
+            "gt_qvel": qvel,
+            "gt_qacc": qacc,
+        }
+        meta = {
+            "schema_version": SCHEMA_VERSION,
+            "imu_rate_hz": float(motion.fps),
+            "imu_names": list(anatomy.IMU_NAMES),
+            "landmark_names": list(anatomy.LANDMARK_NAMES),
+            "motion": {"name": motion.name, "fps": float(motion.fps), "frames": motion.num_frames,
+                       "source": motion.source},
+            "body_shape": vars(skel.shape).copy(),
+            "seeds": {"motion": motion.source.get("seed")},
+            "configuration": {"imu_model": "ideal", "gravity_mps2": float(-GRAVITY_VECTOR_MPS2[2]),
+                              "magnetic_field_ut": h.model.opt.magnetic.tolist()},
+            "package_versions": package_versions(),
+        }
+        return Recording(streams=streams, meta=meta)
+
+
+def replay(motion: Motion, imu_rate_hz: float | None = None) -> Recording:
+    """Replay one motion on a humanoid of the motion's own body shape."""
+    return Replayer(skeleton=Skeleton(motion.shape)).replay(motion, imu_rate_hz)
