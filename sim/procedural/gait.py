@@ -216,13 +216,22 @@ def _push_off(skel: Skeleton, side: str, track: FootTrack, pelvis_pos: np.ndarra
         return
     hip = pelvis_pos[idx] + rotation[idx].apply(skel.offsets_m[JOINT_INDEX[f"{side}_hip"]])
     limit = extension * max_reach_m(skel, side)
-    extra = np.radians(np.arange(0.0, 60.01, 0.25))
-    best = np.full(idx.size, extra[-1])
-    for e in extra[::-1]:  # smallest extra pitch that reaches
-        pitch = np.minimum(track.pitch[idx] + e, MAX_PUSH_PITCH)
+    base = track.pitch[idx]
+    top = np.maximum(base, MAX_PUSH_PITCH)
+
+    def reaches(pitch):
         probe = FootTrack(track.ball[idx], track.yaw[idx], pitch, track.toe_pitch[idx])
-        ok = np.linalg.norm(ankle_positions(skel, side, probe) - hip, axis=1) <= limit
-        best[ok] = e
+        return np.linalg.norm(ankle_positions(skel, side, probe) - hip, axis=1) <= limit
+
+    lo, hi = base.copy(), top.copy()  # bisection for the smallest pitch that reaches
+    ok = reaches(lo)
+    hi[ok] = lo[ok]
+    for _ in range(30):
+        mid = 0.5 * (lo + hi)
+        good = reaches(mid)
+        hi = np.where(good, mid, hi)
+        lo = np.where(good, lo, mid)
+    best = hi - base
     track.pitch[idx] = np.minimum(track.pitch[idx] + best, np.maximum(track.pitch[idx], MAX_PUSH_PITCH))
 
 
