@@ -104,6 +104,15 @@ def heading_of(quat_wxyz: np.ndarray) -> np.ndarray:
     return np.arctan2(fwd[..., 1], fwd[..., 0])
 
 
+def frame_from_axes(primary: np.ndarray, secondary: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) rotations whose columns are `primary`, `secondary` made orthogonal to it, and
+    their cross product (the "triad" construction): a frame fixed by two directions."""
+    a = primary / np.linalg.norm(primary, axis=-1, keepdims=True)
+    b = secondary - np.sum(secondary * a, axis=-1, keepdims=True) * a
+    b = b / np.linalg.norm(b, axis=-1, keepdims=True)
+    return np.stack([a, b, np.cross(a, b)], axis=-1)
+
+
 def quat_continuous(q: np.ndarray) -> np.ndarray:
     """Flip signs along the first axis (time) so consecutive quaternions share a hemisphere."""
     q = np.asarray(q, float)

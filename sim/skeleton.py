@@ -77,27 +77,27 @@ def _sym(a: float) -> tuple[float, float]:
 
 _SPINE = JointLimit("YXZ", _sym(25), (-30, 50), _sym(35))
 JOINT_LIMITS: dict[str, JointLimit] = {
-    "l_hip": JointLimit("YXZ", (-30, 50), (-125, 40), _sym(45)),
-    "r_hip": JointLimit("YXZ", (-50, 30), (-125, 40), _sym(45)),
+    "l_hip": JointLimit("YXZ", (-30, 50), (-140, 40), _sym(45)),
+    "r_hip": JointLimit("YXZ", (-50, 30), (-140, 40), _sym(45)),
     "spine1": _SPINE, "spine2": _SPINE, "spine3": _SPINE,
     "l_knee": JointLimit("YXZ", _sym(10), (-5, 150), _sym(30)),
     "r_knee": JointLimit("YXZ", _sym(10), (-5, 150), _sym(30)),
-    "l_ankle": JointLimit("YXZ", _sym(30), (-40, 55), _sym(35)),
-    "r_ankle": JointLimit("YXZ", _sym(30), (-40, 55), _sym(35)),
+    "l_ankle": JointLimit("YXZ", _sym(30), (-40, 60), _sym(35)),
+    "r_ankle": JointLimit("YXZ", _sym(30), (-40, 60), _sym(35)),
     "l_foot": JointLimit("YXZ", _sym(15), (-70, 40), _sym(20)),
     "r_foot": JointLimit("YXZ", _sym(15), (-70, 40), _sym(20)),
     "neck": JointLimit("YXZ", _sym(40), (-45, 60), _sym(70)),
-    "head": JointLimit("YXZ", _sym(30), (-40, 45), _sym(50)),
-    "l_collar": JointLimit("XYZ", (-20, 35), _sym(25), _sym(30)),
-    "r_collar": JointLimit("XYZ", (-35, 20), _sym(25), _sym(30)),
+    "head": JointLimit("YXZ", _sym(30), (-50, 45), _sym(50)),
+    "l_collar": JointLimit("XYZ", (-35, 35), _sym(30), _sym(30)),
+    "r_collar": JointLimit("XYZ", (-35, 35), _sym(30), _sym(30)),
     # Shoulder: x raises (+, left) / lowers the arm, y twists, z swings it (- = forward for left).
     "l_shoulder": JointLimit("XYZ", (-95, 100), _sym(90), (-150, 60)),
     "r_shoulder": JointLimit("XYZ", (-100, 95), _sym(90), (-60, 150)),
     # Elbow: z flexes (forearm forward), y is pronation/supination.
     "l_elbow": JointLimit("ZXY", _sym(20), _sym(90), (-150, 5)),
     "r_elbow": JointLimit("ZXY", _sym(20), _sym(90), (-5, 150)),
-    "l_wrist": JointLimit("XZY", _sym(80), _sym(60), _sym(40)),
-    "r_wrist": JointLimit("XZY", _sym(80), _sym(60), _sym(40)),
+    "l_wrist": JointLimit("XZY", _sym(80), _sym(90), _sym(40)),
+    "r_wrist": JointLimit("XZY", _sym(80), _sym(90), _sym(40)),
     "l_hand": JointLimit("XZY", _sym(30), _sym(20), _sym(20)),
     "r_hand": JointLimit("XZY", _sym(30), _sym(20), _sym(20)),
 }

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from sim.frames import matrix_to_quat, quat
+from sim.frames import frame_from_axes, matrix_to_quat, quat
 from sim.skeleton import JOINT_INDEX, JOINT_LIMITS, NUM_JOINTS, Skeleton
 
 
@@ -107,14 +107,6 @@ def _knee_angle(o_knee: np.ndarray, o_ankle: np.ndarray, dist: np.ndarray) -> np
     return np.maximum(theta, 0.0)
 
 
-def _frame_from(primary: np.ndarray, secondary: np.ndarray) -> np.ndarray:
-    """(T, 3, 3) orthonormal frames with columns (primary, secondary made orthogonal, cross)."""
-    a = primary / np.linalg.norm(primary, axis=-1, keepdims=True)
-    b = secondary - np.sum(secondary * a, axis=-1, keepdims=True) * a
-    b /= np.linalg.norm(b, axis=-1, keepdims=True)
-    return np.stack([a, b, np.cross(a, b)], axis=-1)
-
-
 def solve_leg(skel: Skeleton, side: str, pelvis_pos: np.ndarray, pelvis_rot: np.ndarray,
               track: FootTrack) -> dict[str, np.ndarray]:
     """Local rotation matrices (T, 3, 3) of hip, knee, ankle and toes for one leg."""
@@ -130,8 +122,8 @@ def solve_leg(skel: Skeleton, side: str, pelvis_pos: np.ndarray, pelvis_rot: np.
     # Knee axis: the foot's lateral axis (from its yaw), expressed in the pelvis frame.
     yaw_only = Rotation.from_euler("Z", track.yaw[:, None]).as_matrix()
     knee_axis = np.einsum("tji,tj->ti", pelvis_rot, yaw_only[:, :, 1])
-    src = _frame_from(leg_in_hip, np.broadcast_to([0.0, 1.0, 0.0], leg_in_hip.shape))
-    dst = _frame_from(d_pelvis, knee_axis)
+    src = frame_from_axes(leg_in_hip, np.broadcast_to([0.0, 1.0, 0.0], leg_in_hip.shape))
+    dst = frame_from_axes(d_pelvis, knee_axis)
     hip_local = dst @ np.swapaxes(src, 1, 2)
     shank_global = pelvis_rot @ hip_local @ knee
     ankle_local = np.swapaxes(shank_global, 1, 2) @ foot

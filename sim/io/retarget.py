@@ -1,0 +1,311 @@
+"""Retargeting BVH motion onto the SMPL skeleton.
+
+Each SMPL joint takes the global orientation of its rig counterpart, measured relative to the
+rig's rest pose. Rigs disagree on what their rest pose is (T-pose, A-pose, arms down, or "rotated
+rest frames" where the zero pose is not a human pose at all, as in the Character-Creator and Bandai
+rigs), so the rest pose is not read from the zero pose. Instead every bone frame is built from two
+directions that mean the same thing on both skeletons, and the SMPL bone takes the rotation that
+carries its rest frame onto the rig's frame of the moment:
+
+- bones along a chain (spine, neck, collars): the bone direction, and the body's left (hip-to-hip
+  for the lower spine, shoulder-to-shoulder above);
+- thigh, shank, upper arm, forearm: the bone direction, and the knee or elbow hinge axis. The
+  hinge axis is fixed in the rig's bone frame; it is measured from the frames where the joint is
+  bent and then carried by the rig's rotation, which also transfers the limb's twist;
+- foot: heel-to-toe direction and the knee axis;
+- head, hands, toes: their rotation relative to the parent bone, as the rig reports it.
+
+Root translation is scaled by the leg-length ratio, and the result is grounded.
+"""
+
+from __future__ import annotations
+
+import json
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from sim.errors import ConfigError, MotionFileError
+from sim.frames import frame_from_axes, matrix_to_quat
+from sim.io.bvh import Bvh, read_bvh
+from sim.motion import Motion
+from sim.skeleton import (JOINT_INDEX, JOINT_LIMITS, JOINT_NAMES, NUM_JOINTS, PARENTS, BodyShape,
+                          Skeleton)
+
+UNITS_M = {"m": 1.0, "cm": 0.01, "mm": 0.001, "inch": 0.0254, "cmu": 0.056444}
+TYPICAL_LEG_M = 0.80  # hip to ankle of an adult, for unit detection
+REQUIRED = ("pelvis", "l_hip", "r_hip", "l_knee", "r_knee", "l_ankle", "r_ankle", "l_foot", "r_foot",
+            "neck", "head", "l_shoulder", "r_shoulder", "l_elbow", "r_elbow", "l_wrist", "r_wrist")
+# Spine and neck bones are aligned by longer spans, whose rest inclination is about the same on
+# every skeleton (vertical), rather than by their own short bones, whose curvature is not.
+_CHAIN_SPAN = {"spine1": ("spine1", "neck"), "spine2": ("spine2", "neck"), "spine3": ("spine2", "neck"),
+               "neck": ("spine3", "head")}
+_LEAVES = ("head", "l_wrist", "r_wrist", "l_hand", "r_hand", "l_foot", "r_foot")
+_BEND_MIN_DEG = 20.0
+
+
+def builtin_rigs() -> dict[str, dict]:
+    out = {}
+    for entry in resources.files("sim.io").joinpath("rigs").iterdir():
+        if entry.name.endswith(".json"):
+            rig = json.loads(entry.read_text())
+            out[rig["name"]] = rig
+    return out
+
+
+def load_rig(spec: str | Path | dict) -> dict:
+    """A rig map: a built-in name, a path to a JSON file, or a dict {"joints": {smpl: bvh}}."""
+    if isinstance(spec, dict):
+        rig, where = spec, "rig map"
+    elif str(spec) in builtin_rigs():
+        return builtin_rigs()[str(spec)]
+    else:
+        path = Path(spec)
+        where = str(path)
+        if not path.is_file():
+            raise MotionFileError(f"{path}: unknown rig '{spec}' and no such JSON file; built-in rigs: "
+                                  f"{', '.join(sorted(builtin_rigs()))}")
+        try:
+            rig = json.loads(path.read_text())
+        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+            raise MotionFileError(f"{path}: not valid JSON ({exc})") from None
+    joints = rig.get("joints") if isinstance(rig, dict) else None
+    if not isinstance(joints, dict) or not all(isinstance(v, str) for v in joints.values()):
+        raise MotionFileError(f"{where}: a rig map needs a 'joints' object mapping SMPL joint names "
+                              "to BVH joint names")
+    unknown = sorted(set(joints) - set(JOINT_NAMES))
+    if unknown:
+        raise MotionFileError(f"{where}: {', '.join(unknown)} are not SMPL joint names")
+    missing = [j for j in REQUIRED if j not in joints]
+    if missing:
+        raise MotionFileError(f"{where}: the rig map must name {', '.join(missing)}")
+    return {"name": rig.get("name", where), "joints": joints, "units": rig.get("units")}
+
+
+def detect_rig(bvh: Bvh) -> dict:
+    names = set(bvh.names)
+    for rig in builtin_rigs().values():
+        if set(rig["joints"].values()) <= names:
+            return rig
+    raise MotionFileError(f"{bvh.path}: unknown rig (joints {', '.join(bvh.names[:6])}, ...); pass "
+                          f"rig= one of {', '.join(sorted(builtin_rigs()))} or a JSON joint map")
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-12)
+
+
+def _up_rotation(up: str) -> np.ndarray:
+    """Rotation taking the file's up axis to +Z (the project's up)."""
+    if up == "z":
+        return np.eye(3)
+    if up == "y":  # +Y -> +Z, +Z -> -Y
+        return np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
+    raise ConfigError(f"up_axis={up!r}: use 'y', 'z' or 'auto'")
+
+
+def _hinge_axis_local(rot: np.ndarray, upper: np.ndarray, lower: np.ndarray, prior: np.ndarray
+                      ) -> np.ndarray:
+    """The hinge axis of a knee or elbow in the rig bone's frame.
+
+    The normal of the bone pair, expressed in the bone's frame, is the same vector in every frame
+    where the joint bends; its dominant direction is taken (weighted by how much the joint bends),
+    and its sign from `prior` (T, 3), the body's own estimate of the axis in neutral poses, which
+    also decides alone in clips where the joint hardly bends."""
+    cross = np.cross(_unit(upper), _unit(lower))
+    weight = np.clip(np.linalg.norm(cross, axis=-1), 0.0, 1.0) ** 2
+    local = np.einsum("tji,tj->ti", rot, _unit(cross))
+    scatter = np.einsum("t,ti,tj->ij", weight, local, local)
+    prior_local = _unit(np.einsum("tji,tj->i", rot, _unit(prior)))
+    if weight.sum() < 1.0:  # about one frame's worth of a right-angle bend: too little to measure
+        return prior_local
+    axis = np.linalg.eigh(scatter)[1][:, -1]
+    return axis if axis @ prior_local >= 0 else -axis
+
+
+def _swing(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
+    """(T, 3, 3) smallest rotations taking directions src (T, 3) onto dst (T, 3)."""
+    a, c = _unit(src), _unit(dst)
+    axis = np.cross(a, c)
+    sin = np.linalg.norm(axis, axis=-1)
+    angle = np.arctan2(sin, np.sum(a * c, axis=-1))
+    rotvec = axis / np.maximum(sin, 1e-12)[:, None] * angle[:, None]
+    return Rotation.from_rotvec(rotvec).as_matrix()
+
+
+def clamp_to_ranges(local: np.ndarray) -> tuple[np.ndarray, float]:
+    """Clamp local rotation matrices (T, 24, 3, 3) to the humanoid's joint ranges; returns the
+    clamped rotations and the fraction of joint-frames that were outside a range by over 1 deg."""
+    out = local.copy()
+    outside = 0
+    for j, name in enumerate(JOINT_NAMES[1:], start=1):
+        lim = JOINT_LIMITS[name]
+        rng = np.radians(lim.ranges_in_order_deg())
+        ang = Rotation.from_matrix(local[:, j]).as_euler(lim.order)
+        clipped = np.clip(ang, rng[:, 0], rng[:, 1])
+        outside += int(np.any(np.abs(clipped - ang) > np.radians(1.0), axis=1).sum())
+        out[:, j] = Rotation.from_euler(lim.order, clipped).as_matrix()
+    return out, outside / (local.shape[0] * (NUM_JOINTS - 1))
+
+
+def retarget(bvh: Bvh, rig: dict | str | Path | None = None, shape: BodyShape | None = None,
+             units: str = "auto", up_axis: str = "auto") -> Motion:
+    rig = detect_rig(bvh) if rig is None else load_rig(rig)
+    shape = shape or BodyShape()
+    skel = Skeleton(shape)
+    names = set(bvh.names)
+    absent = sorted(v for v in rig["joints"].values() if v not in names)
+    if absent:
+        raise MotionFileError(f"{bvh.path}: rig '{rig['name']}' names joints the file lacks: "
+                              f"{', '.join(absent)}")
+    b = {j: bvh.index(n) for j, n in rig["joints"].items()}
+    rot_file, pos_file = bvh.forward_kinematics()
+
+    if up_axis == "auto":
+        spine = np.median(pos_file[:, b["head"]] - pos_file[:, b["pelvis"]], axis=0)
+        axis = int(np.argmax(np.abs(spine)))
+        if axis == 0 or spine[axis] < 0:
+            raise MotionFileError(f"{bvh.path}: cannot tell the up axis (the head is not above the "
+                                  "pelvis along Y or Z); pass up_axis='y' or 'z'")
+        up_axis = "yz"[axis - 1]
+    A = _up_rotation(up_axis)
+    leg_file = float(np.median(
+        np.linalg.norm(pos_file[:, b["l_knee"]] - pos_file[:, b["l_hip"]], axis=-1)
+        + np.linalg.norm(pos_file[:, b["l_ankle"]] - pos_file[:, b["l_knee"]], axis=-1)))
+    if leg_file <= 0:
+        raise MotionFileError(f"{bvh.path}: the leg has zero length; check the rig map")
+    if units == "auto":
+        units = min(UNITS_M, key=lambda u: abs(np.log(leg_file * UNITS_M[u] / TYPICAL_LEG_M)))
+    if units not in UNITS_M:
+        raise ConfigError(f"units={units!r}: use one of {', '.join(UNITS_M)} or 'auto'")
+    scale = UNITS_M[units]
+    P = np.einsum("ij,tnj->tni", A, pos_file) * scale  # metres, Z up
+    G = np.einsum("ij,tnjk->tnik", A, rot_file)  # bone frames in the project's world
+
+    rest = skel.rest_joint_positions()
+    T = bvh.num_frames
+
+    def pos(j):  # rig position of an SMPL joint (T, 3)
+        return P[:, b[j]]
+
+    def first_mapped(options):
+        return next(o for o in options if o in b)
+
+    left_hips = pos("l_hip") - pos("r_hip")
+    left_shoulders = pos("l_shoulder") - pos("r_shoulder")
+    rest_left_hips = rest[JOINT_INDEX["l_hip"]] - rest[JOINT_INDEX["r_hip"]]
+    rest_left_shoulders = rest[JOINT_INDEX["l_shoulder"]] - rest[JOINT_INDEX["r_shoulder"]]
+    blend = {"spine1": 1 / 3, "spine2": 2 / 3, "spine3": 1.0, "neck": 1.0}
+
+    forward = _unit(np.cross(left_hips, [0.0, 0.0, 1.0]))  # left x up
+
+    def hinge_prior(side, top, mid):
+        if top == "hip":
+            return left_hips
+        return np.cross(_unit(pos(f"{side}_{mid}") - pos(f"{side}_{top}")), forward)
+
+    hinge = {}
+    for side in ("l", "r"):
+        for top, mid, end in (("hip", "knee", "ankle"), ("shoulder", "elbow", "wrist")):
+            upper = pos(f"{side}_{mid}") - pos(f"{side}_{top}")
+            lower = pos(f"{side}_{end}") - pos(f"{side}_{mid}")
+            for j in (f"{side}_{top}", f"{side}_{mid}"):
+                hinge[j] = _hinge_axis_local(G[:, b[j]], upper, lower, hinge_prior(side, top, mid))
+
+    def hinge_axis(j):
+        """(T, 3) world hinge axis for a leg or arm bone, carried by the rig bone, and its rest value."""
+        side, part = j.split("_")
+        owner = f"{side}_knee" if part == "ankle" else j
+        if part in ("hip", "knee", "ankle"):
+            rest_axis = np.array([0.0, 1.0, 0.0])
+        else:
+            rest_axis = np.array([0.0, 0.0, -1.0 if side == "l" else 1.0])
+        return np.einsum("tij,j->ti", G[:, b[owner]], hinge[owner]), rest_axis
+
+    ends = {i: P[:, i] + scale * np.einsum("ij,tjk,k->ti", A, rot_file[:, i], jt.end_offset)
+            for i, jt in enumerate(bvh.joints) if jt.end_offset is not None}
+    def leaf_direction(name):
+        """(live direction (T, 3), rest direction (3,)) of a leaf bone, where the rig shows one:
+        the wrist points at the hand joint, the others at their End Site."""
+        side = name[0]
+        if name.endswith("_wrist") and f"{side}_hand" in b:
+            hand = f"{side}_hand"
+            return pos(hand) - pos(name), rest[JOINT_INDEX[hand]] - rest[JOINT_INDEX[name]]
+        tip = ends.get(b[name])
+        if tip is None or np.median(np.linalg.norm(tip - pos(name), axis=-1)) < 0.01:
+            return None
+        lateral = np.array([0.0, 1.0 if side == "l" else -1.0, 0.0])
+        rest_dir = {"wrist": lateral, "hand": lateral, "foot": np.array([1.0, 0.0, 0.0]),
+                    "head": np.array([0.0, 0.0, 1.0])}[name.split("_")[-1]]
+        return tip - pos(name), rest_dir
+
+    glob = np.empty((T, NUM_JOINTS, 3, 3))
+    for j, name in enumerate(JOINT_NAMES):
+        parent = PARENTS[j]
+        if name not in b:
+            glob[:, j] = glob[:, parent]
+            continue
+        if name == "pelvis":
+            # Hip-to-hip, and the pelvis tilt as the rig's pelvis bone turns: the trunk direction
+            # in that bone's frame, averaged over the clip, stands for SMPL's rest posture.
+            trunk = _unit(pos("neck") - pos("pelvis"))
+            up_local = _unit(np.einsum("tji,tj->i", G[:, b["pelvis"]], trunk))
+            live = frame_from_axes(left_hips, np.einsum("tij,j->ti", G[:, b["pelvis"]], up_local))
+            ref = frame_from_axes(rest_left_hips, rest[JOINT_INDEX["neck"]] - rest[0])
+        elif name in _LEAVES:
+            parent_mapped = parent
+            while JOINT_NAMES[parent_mapped] not in b:
+                parent_mapped = PARENTS[parent_mapped]
+            delta = G[:, b[name]] @ np.swapaxes(G[:, b[JOINT_NAMES[parent_mapped]]], 1, 2)
+            glob[:, j] = delta @ glob[:, parent_mapped]
+            pointing = leaf_direction(name)
+            if pointing is not None:  # the rig's twist, but the bone points where the rig's does
+                live_dir, rest_dir = pointing
+                glob[:, j] = _swing(glob[:, j] @ rest_dir, live_dir) @ glob[:, j]
+            continue
+        elif name in _CHAIN_SPAN:
+            lo, hi = _CHAIN_SPAN[name]
+            lo = lo if lo in b else first_mapped(("spine1", "spine3", "pelvis"))
+            w = blend[name]
+            live = frame_from_axes(pos(hi) - pos(lo), (1 - w) * _unit(left_hips) + w * _unit(left_shoulders))
+            ref = frame_from_axes(rest[JOINT_INDEX[hi]] - rest[JOINT_INDEX[lo]],
+                                  (1 - w) * _unit(rest_left_hips) + w * _unit(rest_left_shoulders))
+        elif name.endswith("_collar"):
+            side = name[0]
+            up_dir = pos("neck") - pos(first_mapped(("spine3", "spine2", "spine1", "pelvis")))
+            rest_up = rest[JOINT_INDEX["neck"]] - rest[JOINT_INDEX[first_mapped(("spine3", "spine2", "spine1", "pelvis"))]]
+            live = frame_from_axes(pos(f"{side}_shoulder") - pos(name), up_dir)
+            ref = frame_from_axes(rest[JOINT_INDEX[f"{side}_shoulder"]] - rest[j], rest_up)
+        else:  # hip, knee, ankle, shoulder, elbow
+            side, part = name.split("_")
+            child = {"hip": "knee", "knee": "ankle", "ankle": "foot", "shoulder": "elbow", "elbow": "wrist"}[part]
+            axis, rest_axis = hinge_axis(name)
+            live = frame_from_axes(pos(f"{side}_{child}") - pos(name), axis)
+            ref = frame_from_axes(rest[JOINT_INDEX[f"{side}_{child}"]] - rest[j], rest_axis)
+        glob[:, j] = live @ ref.T
+
+    local = np.empty_like(glob)
+    local[:, 0] = glob[:, 0]
+    parents = np.array(PARENTS[1:])
+    local[:, 1:] = np.swapaxes(glob[:, parents], -1, -2) @ glob[:, 1:]
+    local, clamped = clamp_to_ranges(local)
+    leg_smpl = float(np.linalg.norm(skel.offsets_m[JOINT_INDEX["l_knee"]])
+                     + np.linalg.norm(skel.offsets_m[JOINT_INDEX["l_ankle"]]))
+    ratio = leg_smpl / (leg_file * scale)
+    root = pos("pelvis") * ratio
+    motion = Motion(
+        fps=1.0 / bvh.frame_time_s, local_quats=matrix_to_quat(local), root_pos_m=root,
+        name=Path(bvh.path).stem, shape=shape,
+        source={"kind": "bvh", "file": bvh.path, "rig": rig["name"], "units": units,
+                "metres_per_unit": scale, "up_axis": up_axis, "leg_length_ratio": round(ratio, 6),
+                "clamped_fraction": round(clamped, 6)},
+    )
+    return motion.grounded()
+
+
+def load_bvh(path: str | Path, rig: dict | str | Path | None = None, shape: BodyShape | None = None,
+             units: str = "auto", up_axis: str = "auto") -> Motion:
+    """Read a BVH file and retarget it onto the SMPL skeleton of `shape`."""
+    return retarget(read_bvh(path), rig=rig, shape=shape, units=units, up_axis=up_axis)
