@@ -172,3 +172,65 @@ def read_bvh(path: str | Path) -> Bvh:
     if not np.isfinite(values).all():
         raise _fail(path, "MOTION data contains NaN or infinite values")
     return Bvh(path=str(path), joints=joints, frame_time_s=frame_time, values=values)
+
+
+def write_bvh(motion, path: str | Path, units: str = "cm", up_axis: str = "y",
+              rotation_order: str = "ZXY", positions_on_all_joints: bool = False) -> Path:
+    """Write a motion as a BVH file of the SMPL skeleton (joint names as in `sim.skeleton`), in the
+    given units, up axis and rotation channel order; written atomically."""
+    from sim.frames import quat_to_matrix
+    from sim.io.retarget import UNITS_M, _up_rotation
+    from sim.skeleton import JOINT_NAMES, PARENTS
+
+    if units not in UNITS_M:
+        raise MotionFileError(f"{path}: unknown units {units!r}")
+    if sorted(rotation_order.upper()) != ["X", "Y", "Z"]:
+        raise MotionFileError(f"{path}: rotation order {rotation_order!r} is not a permutation of XYZ")
+    order = rotation_order.upper()
+    to_file = _up_rotation(up_axis).T  # project frame -> file frame
+    per_unit = 1.0 / UNITS_M[units]
+    skel = motion.skeleton
+    children = {j: [c for c in range(len(JOINT_NAMES)) if PARENTS[c] == j] for j in range(len(JOINT_NAMES))}
+    tips = {"head": [0.0, 0.0, skel.head_top_m], "l_hand": [0.0, 0.08, 0.0], "r_hand": [0.0, -0.08, 0.0],
+            "l_foot": [0.06, 0.0, 0.0], "r_foot": [0.06, 0.0, 0.0]}
+    rot_channels = [f"{a}rotation" for a in order]
+    lines = ["HIERARCHY"]
+    emitted: list[int] = []  # joints in file (depth-first) order, which the channel data follows
+
+    def emit(j: int, depth: int) -> None:
+        pad = "  " * depth
+        emitted.append(j)
+        kind = "ROOT" if j == 0 else "JOINT"
+        off = to_file @ (skel.offsets_m[j] if j else np.zeros(3)) * per_unit
+        chans = (["Xposition", "Yposition", "Zposition"] if j == 0 or positions_on_all_joints else []) + rot_channels
+        lines.extend([f"{pad}{kind} {JOINT_NAMES[j]}", f"{pad}{{",
+                      f"{pad}  OFFSET {off[0]:.6f} {off[1]:.6f} {off[2]:.6f}",
+                      f"{pad}  CHANNELS {len(chans)} {' '.join(chans)}"])
+        for c in children[j]:
+            emit(c, depth + 1)
+        if not children[j]:
+            tip = to_file @ np.array(tips.get(JOINT_NAMES[j], [0.0, 0.0, 0.05])) * per_unit
+            lines.extend([f"{pad}  End Site", f"{pad}  {{",
+                          f"{pad}    OFFSET {tip[0]:.6f} {tip[1]:.6f} {tip[2]:.6f}", f"{pad}  }}"])
+        lines.append(f"{pad}}}")
+
+    emit(0, 0)
+    T = motion.num_frames
+    mats = quat_to_matrix(motion.local_quats)
+    file_mats = np.einsum("ij,tnjk,lk->tnil", to_file, mats, to_file)
+    euler = Rotation.from_matrix(file_mats.reshape(-1, 3, 3)).as_euler(order, degrees=True).reshape(T, -1, 3)
+    cols = []
+    for j in emitted:
+        if j == 0:
+            cols.append((motion.root_pos_m @ to_file.T) * per_unit)
+        elif positions_on_all_joints:
+            cols.append(np.tile(to_file @ skel.offsets_m[j] * per_unit, (T, 1)))
+        cols.append(euler[:, j])
+    data = np.concatenate(cols, axis=1)
+    lines += ["MOTION", f"Frames: {T}", f"Frame Time: {1.0 / motion.fps:.8f}"]
+    body = "\n".join(" ".join(f"{v:.6f}" for v in row) for row in data)
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text("\n".join(lines) + "\n" + body + "\n")
+    tmp.replace(path)
+    return path
