@@ -61,3 +61,23 @@ def foot_contacts(skel: Skeleton, global_quats: np.ndarray, joint_pos: np.ndarra
             on |= (p[:, 2] < max_height_m) & (np.linalg.norm(vel, axis=1) < max_speed_mps)
         labels.append(on)
     return np.stack(labels, axis=1)
+
+
+def foot_skate_m(skel: Skeleton, global_quats: np.ndarray, joint_pos: np.ndarray, fps: float,
+                 touch_m: float = 0.01) -> np.ndarray:
+    """Foot skate per stance phase (m): within each contact phase (see `foot_contacts`), the
+    largest horizontal drift of a sole point while it touches the floor (below `touch_m`)."""
+    pts = foot_point_positions(skel, global_quats, joint_pos)
+    contact = foot_contacts(skel, global_quats, joint_pos, fps)
+    out = []
+    for k, side in enumerate(("l", "r")):
+        edges = np.flatnonzero(np.diff(np.concatenate([[0], contact[:, k].astype(int), [0]])))
+        for start, stop in zip(edges[::2], edges[1::2]):
+            drift = 0.0
+            for name in (f"{side}_heel", f"{side}_ball"):
+                p = pts[name][start:stop]
+                touching = p[p[:, 2] < touch_m]
+                if len(touching) > 1:
+                    drift = max(drift, float(np.linalg.norm(touching[:, :2] - touching[0, :2], axis=1).max()))
+            out.append(drift)
+    return np.array(out)

@@ -83,7 +83,7 @@ def gait_plan(skel: Skeleton, params: GaitParams, duration_s: float, fps: float)
     cadence = params.speed_mps / params.step_length_m
     stride = 2.0 / cadence
     swing = (1.0 - params.duty) * stride
-    first = 0.25
+    first = 0.5  # standing still before the first step
     n_steps = int(np.floor((duration_s - first - swing - 0.35) / (stride / 2))) + 1
     if n_steps < 2:
         raise ConfigError(f"gait duration {duration_s} s is too short for two steps at "
@@ -116,10 +116,10 @@ def gait_plan(skel: Skeleton, params: GaitParams, duration_s: float, fps: float)
         k = int(np.clip(round(time * fps), 0, T - 1))
         return path[k], face[k]
 
-    def placement(side: str, time: float) -> tuple[np.ndarray, float]:
+    def placement(side: str, time: float, half_width: float) -> tuple[np.ndarray, float]:
         p, yaw = path_at(time)
         sign = 1.0 if side == "l" else -1.0
-        local = np.array([stand.ball_forward_m, sign * lateral_half])
+        local = np.array([stand.ball_forward_m, sign * half_width])
         c, s = np.cos(yaw), np.sin(yaw)
         return p + np.array([c * local[0] - s * local[1], s * local[0] + c * local[1]]), yaw
 
@@ -131,8 +131,12 @@ def gait_plan(skel: Skeleton, params: GaitParams, duration_s: float, fps: float)
         # Stance k lasts from landing k-1 (or t=0) to lift k (or the end); planted at mid-stance.
         starts = np.concatenate([[0.0], lands])
         ends = np.concatenate([lifts, [duration_s]])
-        # Planted so the ankle passes under the pelvis at `plant_fraction` of the stance.
-        spots = [placement(side, 0.0 if k == 0 else (a + params.plant_fraction * (b - a) if k < len(starts) - 1 else duration_s))
+        # Planted so the ankle passes under the pelvis at `plant_fraction` of the stance; the
+        # first and last stances are the standing pose.
+        last = len(starts) - 1
+        spots = [placement(side, 0.0, stand.half_width_m) if k == 0 else
+                 placement(side, duration_s, stand.half_width_m) if k == last else
+                 placement(side, a + params.plant_fraction * (b - a), lateral_half)
                  for k, (a, b) in enumerate(zip(starts, ends))]
         heel = anatomy.foot_points(skel)[f"{side}_heel"][1]
         heel_to_ball = skel.offsets_m[JOINT_INDEX[f"{side}_foot"]] - heel
@@ -175,7 +179,7 @@ def gait_plan(skel: Skeleton, params: GaitParams, duration_s: float, fps: float)
         steady = envelope > 0.99
         base = np.min((ceiling - shape)[steady]) - 0.002
         run_z = np.minimum(base, stand.pelvis_height_m) + shape
-        z = np.minimum((1 - envelope) * stand.pelvis_height_m + envelope * run_z, ceiling)
+        z = (1 - envelope) * stand.pelvis_height_m + envelope * np.minimum(run_z, ceiling)
     else:
         # The pelvis bobs once per step, lowest at heel strike, as high as the stance legs allow.
         bob = 0.5 * params.bounce_m * (1 - np.cos(2 * np.pi * (t - landing[0]) / (0.5 * stride)))
@@ -183,7 +187,7 @@ def gait_plan(skel: Skeleton, params: GaitParams, duration_s: float, fps: float)
         top = np.min((raw_ceiling + params.bounce_m - bob)[steady]) if steady.any() else stand.pelvis_height_m
         top = min(top, stand.pelvis_height_m - 0.01)
         walk_z = top - params.bounce_m + bob
-        z = np.minimum((1 - envelope) * stand.pelvis_height_m + envelope * walk_z, ceiling)
+        z = (1 - envelope) * stand.pelvis_height_m + envelope * np.minimum(walk_z, ceiling)
 
     pelvis_pos = np.column_stack([pelvis_xy, z])
     for side, parity in (("r", 0), ("l", 1)):
@@ -196,7 +200,7 @@ def gait_plan(skel: Skeleton, params: GaitParams, duration_s: float, fps: float)
     swing_amp = params.arm_swing_deg * envelope * (0.3 if abs(params.direction_deg) > 45 else 1.0)
     plan.add("l_shoulder", "z", swing_amp * np.cos(phase))
     plan.add("r_shoulder", "z", swing_amp * np.cos(phase))
-    flex = params.elbow_flex_deg + 10.0 * envelope * (1.0 if params.running else 0.4)
+    flex = envelope * (params.elbow_flex_deg + (10.0 if params.running else 4.0))
     plan.add("l_elbow", "z", -(flex + 8.0 * envelope * 0.5 * (1 - np.cos(phase))))
     plan.add("r_elbow", "z", flex + 8.0 * envelope * 0.5 * (1 + np.cos(phase)))
     # Trunk counter-rotates against the pelvis so the head keeps facing the path.
@@ -287,7 +291,7 @@ def _foot_track(t: np.ndarray, side: str, stand: Stance, spots, lifts, lands, pa
         ball[m, :2] = spots[k][0]
         yaw[m] = spots[k][1]
         if k < len(lifts):  # heel rises over the last 40 % of a stance
-            heel_off = b - 0.4 * params.duty * stride
+            heel_off = max(b - 0.4 * params.duty * stride, max(a, 0.0) + 0.1)
             pitch[m] = heel_raise * smoothstep((t[m] - heel_off) / (b - heel_off))
         if k > 0:  # loading response: the foot rolls down about the heel
             r = m & (t < a + rock)

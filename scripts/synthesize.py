@@ -1,0 +1,53 @@
+#!/usr/bin/env python
+"""Synthesise a recording from a motion and print its summary (JSON).
+
+    python scripts/synthesize.py                                   # default procedural sequence
+    python scripts/synthesize.py --motion "walk 4 s, sit down, sit still 5 s, stand up, walk off"
+    python scripts/synthesize.py --motion jog --seed 3 --out out/jog.npz
+    python scripts/synthesize.py --motion path/to/clip.bvh --imu-rate 60
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from sim.errors import TestbedError  # noqa: E402
+
+DEFAULT_MOTION = "walk 4 s, sit down, sit still 4 s, stand up, walk off"
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--motion", default=DEFAULT_MOTION,
+                        help="a clip name, a comma-separated sequence of clips, or a .bvh/.npz file")
+    parser.add_argument("--seed", type=int, default=0, help="seed of every random draw (default 0)")
+    parser.add_argument("--imu-rate", type=float, default=60.0, help="IMU and ground-truth rate, Hz")
+    parser.add_argument("--height", type=float, default=None, help="subject height in metres")
+    parser.add_argument("--rig", default=None, help="BVH rig map: a built-in name or a JSON file")
+    parser.add_argument("--out", default=None, help="write the recording to this .npz file")
+    args = parser.parse_args(argv)
+    try:
+        from sim.motion_source import motion_from_spec
+        from sim.replay import replay
+        from sim.skeleton import BodyShape
+
+        shape = BodyShape(height_m=args.height) if args.height else None
+        motion = motion_from_spec(args.motion, seed=args.seed, fps=args.imu_rate, shape=shape, rig=args.rig)
+        recording = replay(motion, imu_rate_hz=args.imu_rate)
+        summary = recording.summary()
+        if args.out:
+            summary["saved_to"] = str(recording.save(args.out))
+    except TestbedError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(json.dumps(summary, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,26 @@
+"""One way to name a motion anywhere a user can type one: a clip, a sequence, or a file."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from sim.errors import ConfigError
+from sim.motion import Motion
+from sim.skeleton import BodyShape
+
+
+def motion_from_spec(spec: str, seed: int = 0, fps: float = 60.0, shape: BodyShape | None = None,
+                     rig: str | None = None) -> Motion:
+    """'walk' | 'walk 4 s, sit down, ...' | 'path/to/file.bvh' | 'path/to/file.npz'."""
+    from sim.io import load_motion
+    from sim.procedural.library import sequence
+
+    text = spec.strip()
+    if not text:
+        raise ConfigError("motion: empty specification")
+    if Path(text).suffix.lower() in (".bvh", ".npz"):
+        options = {"rig": rig} if rig else {}
+        return load_motion(text, shape=shape, **options)
+    if rig:
+        raise ConfigError("--rig applies to BVH files only")
+    return sequence(text, seed=seed, fps=fps, shape=shape)
