@@ -36,7 +36,7 @@ class GaitParams:
 
     speed_mps: float
     step_length_m: float
-    duty: float = 0.62
+    duty: float = 0.60
     turn_rate_dps: float = 0.0
     curve_amplitude_dps: float = 0.0
     curve_period_s: float = 6.0
@@ -62,13 +62,16 @@ class GaitParams:
         if not (0.6 <= cadence <= 3.6):
             raise ConfigError(f"gait speed {self.speed_mps} m/s with step length {self.step_length_m} m "
                               f"gives {cadence:.2f} steps/s, outside [0.6, 3.6]")
+        if not self.running and self.step_length_m > 1.0:
+            raise ConfigError(f"gait step_length_m={self.step_length_m} is too long for walking (max 1.0 m)")
         if not (0.3 <= self.duty <= 0.75):
             raise ConfigError(f"gait duty={self.duty} is outside [0.3, 0.75]")
         if abs(self.turn_rate_dps) > 90 or abs(self.curve_amplitude_dps) > 90:
             raise ConfigError("gait turn rate above 90 deg/s is not a walk")
 
 
-MAX_PUSH_PITCH = np.radians(62.0)  # heel raise at push-off, within the toes' extension range
+MAX_PUSH_PITCH = np.radians(75.0)
+PUSH_OFF_EXTENSION = 0.95  # leg length at lift-off, as a fraction of full reach (knee ~35 deg)  # heel raise at push-off, within the toes' extension range
 
 
 def _integrate(values: np.ndarray, dt: float) -> np.ndarray:
@@ -169,7 +172,7 @@ def gait_plan(skel: Skeleton, params: GaitParams, duration_s: float, fps: float)
         # A pushing leg limits the pelvis only once its heel is fully raised.
         raised = FootTrack(feet[side].ball, feet[side].yaw, np.full(T, MAX_PUSH_PITCH), feet[side].toe_pitch)
         h_push = max_pelvis_height(skel, side, pelvis_xy, rotation, ankle_positions(skel, side, raised),
-                                   margin=params.leg_extension)
+                                   margin=PUSH_OFF_EXTENSION)
         reach.append(np.where(in_swing, np.inf, np.where(pushing, np.maximum(h, h_push), h)))
         swinging[side], pre_swing[side] = in_swing, pushing
     raw_ceiling = np.minimum(np.minimum(*reach), stand.pelvis_height_m)
@@ -191,7 +194,8 @@ def gait_plan(skel: Skeleton, params: GaitParams, duration_s: float, fps: float)
 
     pelvis_pos = np.column_stack([pelvis_xy, z])
     for side, parity in (("r", 0), ("l", 1)):
-        _push_off(skel, side, feet[side], pelvis_pos, rotation, pre_swing[side], params.leg_extension)
+        _push_off(skel, side, feet[side], pelvis_pos, rotation, pre_swing[side], swinging[side],
+                  params.leg_extension, fps)
         feet[side].swing = swinging[side]
     plan = BodyPlan(fps=fps, pelvis_pos=pelvis_pos, pelvis_yaw=face + yaw_osc,
                     pelvis_pitch=pitch, pelvis_roll=roll, feet=feet, swing_knee_deg=params.swing_knee_deg)
@@ -213,21 +217,26 @@ def gait_plan(skel: Skeleton, params: GaitParams, duration_s: float, fps: float)
 
 
 def _push_off(skel: Skeleton, side: str, track: FootTrack, pelvis_pos: np.ndarray, rotation,
-              pushing: np.ndarray, extension: float) -> None:
-    """Raise the heel (pitch about the ball) in pre-swing until the ankle is within reach."""
+              pushing: np.ndarray, swinging: np.ndarray, extension: float, fps: float) -> None:
+    """Raise the heel (pitch about the ball) in pre-swing until the ankle is within reach. The
+    extra pitch is smoothed (never below what is needed) so the ankle moves without kinks."""
     idx = np.flatnonzero(pushing)
     if idx.size == 0:
         return
     hip = pelvis_pos[idx] + rotation[idx].apply(skel.offsets_m[JOINT_INDEX[f"{side}_hip"]])
-    limit = extension * max_reach_m(skel, side)
+    # The knee flexes through pre-swing: the leg's allowed length shrinks toward lift-off.
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], pushing.astype(int), [0]])))
+    progress = np.zeros(pushing.size)
+    for start, stop in zip(edges[::2], edges[1::2]):
+        progress[start:stop] = smoothstep(np.arange(1, stop - start + 1) / (stop - start))
+    limit = (extension + (PUSH_OFF_EXTENSION - extension) * progress[idx]) * max_reach_m(skel, side)
     base = track.pitch[idx]
-    top = np.maximum(base, MAX_PUSH_PITCH)
 
     def reaches(pitch):
         probe = FootTrack(track.ball[idx], track.yaw[idx], pitch, track.toe_pitch[idx])
         return np.linalg.norm(ankle_positions(skel, side, probe) - hip, axis=1) <= limit
 
-    lo, hi = base.copy(), top.copy()  # bisection for the smallest pitch that reaches
+    lo, hi = base.copy(), np.maximum(base, MAX_PUSH_PITCH)  # bisection: smallest pitch that reaches
     ok = reaches(lo)
     hi[ok] = lo[ok]
     for _ in range(30):
@@ -235,8 +244,12 @@ def _push_off(skel: Skeleton, side: str, track: FootTrack, pelvis_pos: np.ndarra
         good = reaches(mid)
         hi = np.where(good, mid, hi)
         lo = np.where(good, lo, mid)
-    best = hi - base
-    track.pitch[idx] = np.minimum(track.pitch[idx] + best, np.maximum(track.pitch[idx], MAX_PUSH_PITCH))
+    extra = np.zeros(pelvis_pos.shape[0])
+    extra[idx] = hi - base
+    extra = -smooth_lower_envelope(-extra, fps, window_s=0.15)
+    stance = ~swinging
+    track.pitch[stance] = np.minimum(track.pitch[stance] + extra[stance],
+                                     np.maximum(track.pitch[stance], MAX_PUSH_PITCH))
 
 
 def smooth_lower_envelope(curve: np.ndarray, fps: float, window_s: float = 0.25) -> np.ndarray:
