@@ -32,7 +32,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", default=None, help="write the recording to this .npz file")
     args = parser.parse_args(argv)
     try:
+        from sim.errors import ConfigError
         from sim.motion_source import motion_from_spec
+
+        if not 10.0 <= args.imu_rate <= 1000.0:
+            raise ConfigError(f"--imu-rate {args.imu_rate}: the IMU frame rate must be in [10, 1000] Hz")
+        if args.out and not args.out.endswith(".npz"):
+            raise ConfigError(f"--out {args.out}: recordings are saved as .npz files")
         from sim.replay import replay
         from sim.skeleton import BodyShape
 

@@ -179,15 +179,15 @@ def gait_plan(skel: Skeleton, params: GaitParams, duration_s: float, fps: float)
     ceiling = smooth_lower_envelope(raw_ceiling, fps)
     if params.running:
         shape = _spring_mass(t, landing[0], stride, params.duty)
-        steady = envelope > 0.99
+        steady = envelope >= envelope.max() - 0.01  # the fully developed part of the gait
         base = np.min((ceiling - shape)[steady]) - 0.002
         run_z = np.minimum(base, stand.pelvis_height_m) + shape
         z = (1 - envelope) * stand.pelvis_height_m + envelope * np.minimum(run_z, ceiling)
     else:
         # The pelvis bobs once per step, lowest at heel strike, as high as the stance legs allow.
         bob = 0.5 * params.bounce_m * (1 - np.cos(2 * np.pi * (t - landing[0]) / (0.5 * stride)))
-        steady = envelope > 0.99
-        top = np.min((raw_ceiling + params.bounce_m - bob)[steady]) if steady.any() else stand.pelvis_height_m
+        steady = envelope >= envelope.max() - 0.01  # the fully developed part of the gait
+        top = np.min((raw_ceiling + params.bounce_m - bob)[steady])
         top = min(top, stand.pelvis_height_m - 0.01)
         walk_z = top - params.bounce_m + bob
         z = (1 - envelope) * stand.pelvis_height_m + envelope * np.minimum(walk_z, ceiling)

@@ -1,0 +1,43 @@
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from sim.recording import Recording
+
+REPO = Path(__file__).resolve().parents[1]
+SCRIPT = REPO / "scripts" / "synthesize.py"
+
+
+def _run(*args):
+    return subprocess.run([sys.executable, str(SCRIPT), *args], capture_output=True, text=True, cwd=REPO,
+                          timeout=300)
+
+
+def test_synthesize_prints_a_summary_and_saves_the_recording(tmp_path):
+    out = tmp_path / "demo.npz"
+    result = _run("--motion", "walk 3 s, sit down, sit still 2 s, stand up, walk 3 s", "--seed", "4",
+                  "--out", str(out))
+    assert result.returncode == 0, result.stderr
+    summary = json.loads(result.stdout)
+    assert summary["frames"] > 600 and summary["imu_rate_hz"] == 60.0
+    assert 0.45 <= summary["pelvis_height_m"][0] <= 0.55  # it sat down
+    rec = Recording.load(out)
+    assert rec.meta["motion"]["source"]["seed"] == 4
+
+
+@pytest.mark.parametrize("args,match", [
+    (["--motion", "teleport 3 s"], "unknown clip 'teleport'"),
+    (["--motion", "missing_file.bvh"], "missing_file.bvh: no such BVH file"),
+    (["--height", "3.0"], "height_m"),
+    (["--imu-rate", "1"], "frame rate"),
+    (["--out", "recording.txt"], ".npz"),
+])
+def test_bad_input_gives_one_clear_error_and_no_traceback(tmp_path, args, match):
+    result = _run(*args)
+    assert result.returncode == 2
+    assert match in result.stderr
+    assert "Traceback" not in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1
