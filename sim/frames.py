@@ -104,6 +104,24 @@ def heading_of(quat_wxyz: np.ndarray) -> np.ndarray:
     return np.arctan2(fwd[..., 1], fwd[..., 0])
 
 
+def euler_to_matrix(seq: str, angles_rad: np.ndarray) -> np.ndarray:
+    """(T, 3, 3) rotation matrices of intrinsic Euler angles (T, len(seq)), e.g. seq "ZXY".
+
+    The same as scipy's `Rotation.from_euler(seq.upper(), ...).as_matrix()`, composed directly
+    from elementary rotations: several times faster on the long arrays BVH files produce."""
+    angles = np.asarray(angles_rad, float)
+    out = np.broadcast_to(np.eye(3), (angles.shape[0], 3, 3)).copy()
+    for k, axis in enumerate(seq.upper()):
+        c, s = np.cos(angles[:, k]), np.sin(angles[:, k])
+        m = np.zeros((angles.shape[0], 3, 3))
+        i = "XYZ".index(axis)
+        j, l = (i + 1) % 3, (i + 2) % 3
+        m[:, i, i] = 1.0
+        m[:, j, j], m[:, j, l], m[:, l, j], m[:, l, l] = c, -s, s, c
+        out = out @ m
+    return out
+
+
 def frame_from_axes(primary: np.ndarray, secondary: np.ndarray) -> np.ndarray:
     """(..., 3, 3) rotations whose columns are `primary`, `secondary` made orthogonal to it, and
     their cross product (the "triad" construction): a frame fixed by two directions."""

@@ -8,6 +8,7 @@ overwrite qacc with free-fall dynamics (FACTS.md section 3).
 
 from __future__ import annotations
 
+from functools import lru_cache
 from importlib import metadata
 
 import mujoco
@@ -24,14 +25,19 @@ from sim.skeleton import JOINT_INDEX, Skeleton
 _PACKAGES = ("mujoco", "dm-control", "numpy", "scipy", "torch", "pytorch-kinematics")
 
 
-def package_versions() -> dict[str, str]:
-    out = {}
+@lru_cache(maxsize=1)
+def _versions() -> tuple[tuple[str, str], ...]:
+    out = []
     for name in _PACKAGES:
         try:
-            out[name] = metadata.version(name)
+            out.append((name, metadata.version(name)))
         except metadata.PackageNotFoundError:
-            out[name] = "absent"
-    return out
+            out.append((name, "absent"))
+    return tuple(out)
+
+
+def package_versions() -> dict[str, str]:
+    return dict(_versions())
 
 
 def finite_differences(model: mujoco.MjModel, qpos: np.ndarray, fps: float

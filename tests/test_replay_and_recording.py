@@ -146,3 +146,11 @@ def test_recording_validates_streams_and_saves_atomically(walk_recording, tmp_pa
         walk_recording.save(target)
     assert target.read_bytes() == original  # the earlier file is intact
     assert [p.name for p in tmp_path.iterdir()] == ["out.npz"]  # no temporary left behind
+
+
+def test_recording_doc_lists_every_stream():
+    from pathlib import Path
+
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "RECORDING.md").read_text()
+    missing = [name for name in SCHEMA if f"| {name} |" not in doc]
+    assert not missing, f"docs/RECORDING.md lacks {missing}"

@@ -14,6 +14,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from sim.errors import MotionFileError
+from sim.frames import euler_to_matrix
 
 _ROT = {"Xrotation": "X", "Yrotation": "Y", "Zrotation": "Z"}
 _POS = {"Xposition": 0, "Yposition": 1, "Zposition": 2}
@@ -57,7 +58,7 @@ class Bvh:
             rot_axes = [(_ROT[c], k) for k, c in enumerate(j.channels) if c in _ROT]
             if rot_axes:
                 seq = "".join(a for a, _ in rot_axes)
-                local = Rotation.from_euler(seq, cols[:, [k for _, k in rot_axes]], degrees=True).as_matrix()
+                local = euler_to_matrix(seq, np.radians(cols[:, [k for _, k in rot_axes]]))
             else:
                 local = np.broadcast_to(np.eye(3), (T, 3, 3))
             trans = np.broadcast_to(j.offset, (T, 3)).copy()

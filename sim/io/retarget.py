@@ -28,7 +28,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from sim.errors import ConfigError, MotionFileError
-from sim.frames import frame_from_axes, matrix_to_quat
+from sim.frames import euler_to_matrix, frame_from_axes, matrix_to_quat
 from sim.io.bvh import Bvh, read_bvh
 from sim.motion import Motion
 from sim.skeleton import (JOINT_INDEX, JOINT_LIMITS, JOINT_NAMES, NUM_JOINTS, PARENTS, BodyShape,
@@ -145,8 +145,10 @@ def clamp_to_ranges(local: np.ndarray) -> tuple[np.ndarray, float]:
         rng = np.radians(lim.ranges_in_order_deg())
         ang = Rotation.from_matrix(local[:, j]).as_euler(lim.order)
         clipped = np.clip(ang, rng[:, 0], rng[:, 1])
+        changed = np.any(clipped != ang, axis=1)
         outside += int(np.any(np.abs(clipped - ang) > np.radians(1.0), axis=1).sum())
-        out[:, j] = Rotation.from_euler(lim.order, clipped).as_matrix()
+        if changed.any():
+            out[changed, j] = euler_to_matrix(lim.order, clipped[changed])
     return out, outside / (local.shape[0] * (NUM_JOINTS - 1))
 
 
