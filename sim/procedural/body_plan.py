@@ -237,8 +237,8 @@ def _swing_in_joint_space(skel: Skeleton, plan: BodyPlan, local: np.ndarray, sid
         if not short:
             break
         for a, b in short:  # late-swing clearance comes mostly from hip flexion
-            knee_bump[a] += 3.0
-            hip_bump[a] += 5.0
+            knee_bump[a] += 1.5
+            hip_bump[a] += 4.0
 
 
 def smoothstep(u: np.ndarray) -> np.ndarray:

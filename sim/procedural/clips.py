@@ -54,7 +54,7 @@ def _walk_params(rng: np.random.Generator, speed_mps, step_length_m, **kw) -> Ga
         step_length_m = speed / float(rng.uniform(1.7, 2.0))
     style = dict(arm_swing_deg=float(rng.uniform(14, 26)), elbow_flex_deg=float(rng.uniform(10, 25)),
                  trunk_lean_deg=float(rng.uniform(2, 6)), sway_m=float(rng.uniform(0.012, 0.03)),
-                 swing_knee_deg=float(rng.uniform(57, 65)))
+                 swing_knee_deg=float(rng.uniform(55, 63)))
     style.update(kw)
     return GaitParams(speed_mps=speed, step_length_m=float(step_length_m), **style)
 
