@@ -177,7 +177,7 @@ def imu_sites(skel: Skeleton) -> list[SiteSpec]:
     off = skel.offsets_m
     g = skel.global_scale * skel.shape.width_ratio
     sites = []
-    for side, sign in (("left", 1.0), ("right", -1.0)):
+    for side in ("left", "right"):
         s = side[0]
         wrist = off[JOINT_INDEX[f"{s}_wrist"]]
         sites.append(SiteSpec(f"imu_{side}_forearm", f"{s}_elbow",

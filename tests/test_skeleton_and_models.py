@@ -51,7 +51,6 @@ def test_mujoco_model_structure(humanoid):
 def test_imu_straps_sit_on_the_skin_not_on_the_bone(humanoid):
     d = mujoco.MjData(humanoid.model)
     mujoco.mj_kinematics(humanoid.model, d)
-    skel = humanoid.skeleton
     for site, name in zip(humanoid.imu_site_ids, anatomy.IMU_NAMES):
         body = anatomy.IMU_BODY[name]
         j = JOINT_INDEX[body]

@@ -188,7 +188,6 @@ def _swing_in_joint_space(skel: Skeleton, plan: BodyPlan, local: np.ndarray, sid
     from sim.kinematics import foot_point_positions, forward_kinematics  # avoid an import cycle
 
     T = local.shape[0]
-    fps = plan.fps
     names = [f"{side}_{j}" for j in _LEG_JOINTS]
     ids = [JOINT_INDEX[n] for n in names]
     orders = [JOINT_LIMITS[n].order for n in names]
@@ -236,7 +235,7 @@ def _swing_in_joint_space(skel: Skeleton, plan: BodyPlan, local: np.ndarray, sid
         short = [(a, b) for a, b, u in spans if np.any(low[a + 1:b] < need[a])]
         if not short:
             break
-        for a, b in short:  # late-swing clearance comes mostly from hip flexion
+        for a, _ in short:  # late-swing clearance comes mostly from hip flexion
             knee_bump[a] += 1.5
             hip_bump[a] += 4.0
 

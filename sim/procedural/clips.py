@@ -18,7 +18,6 @@ from sim.procedural.body_plan import (BodyPlan, FootTrack, ankle_positions, max_
                                       pelvis_rotation, ramp, smoothstep)
 from sim.procedural.gait import GaitParams, gait_plan
 from sim.procedural.poses import (blend_plans, seated_plan, standing_plan, standing_stance)
-from sim.skeleton import Skeleton
 
 
 @dataclass(frozen=True)
@@ -297,7 +296,7 @@ def _jump(skel, rng, fps, height_m, distance_m):
     plan.pelvis_pos[:, 0] = x
     plan.pelvis_pos[:, 2] = z
     # Feet: planted, rising onto the balls in the push-off, carried in flight, landing on the balls.
-    for side, track in plan.feet.items():
+    for track in plan.feet.values():
         start = track.ball[0].copy()
         land = start + np.array([x_end, 0.0, 0.0])
         track.pitch[p] = heel * smoothstep(tp / t_push)

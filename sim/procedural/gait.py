@@ -193,7 +193,7 @@ def gait_plan(skel: Skeleton, params: GaitParams, duration_s: float, fps: float)
         z = (1 - envelope) * stand.pelvis_height_m + envelope * np.minimum(walk_z, ceiling)
 
     pelvis_pos = np.column_stack([pelvis_xy, z])
-    for side, parity in (("r", 0), ("l", 1)):
+    for side in ("r", "l"):
         _push_off(skel, side, feet[side], pelvis_pos, rotation, pre_swing[side], swinging[side],
                   params.leg_extension, fps)
         feet[side].swing = swinging[side]
@@ -311,10 +311,10 @@ def _foot_track(t: np.ndarray, side: str, stand: Stance, spots, lifts, lands, pa
             pitch[r] = -strike * (1 - smoothstep((t[r] - a) / rock))
             toe[r] = pitch[r]
             ball[r] = rolled_ball(spots[k], pitch[r])
-    for k, (lo, hi) in enumerate(zip(lifts, lands)):  # swing: a placeholder path, see body_plan
+    for k, (lo, hi) in enumerate(zip(lifts, lands)):  # swing: provisional path, replaced in joint space by body_plan
         m = (t > lo) & (t < hi)
         u = smoothstep((t[m] - lo) / (hi - lo))
-        (a_xy, a_yaw), (b_xy, b_yaw) = spots[k], spots[k + 1]
+        (a_xy, a_yaw), (_, b_yaw) = spots[k], spots[k + 1]
         land = rolled_ball(spots[k + 1], -strike)[0]
         ball[m, :2] = a_xy + (land[:2] - a_xy) * u[:, None]
         ball[m, 2] = ball_z + (land[2] - ball_z) * u
