@@ -70,14 +70,24 @@ def quat_conjugate(q: np.ndarray) -> np.ndarray:
     return np.asarray(q, float) * np.array([1.0, -1.0, -1.0, -1.0])
 
 
+def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Cross product of broadcastable (..., 3) arrays; np.cross's axis handling costs more than
+    the arithmetic on the small arrays of per-frame loops."""
+    a = np.asarray(a, float)
+    b = np.asarray(b, float)
+    ax, ay, az = a[..., 0], a[..., 1], a[..., 2]
+    bx, by, bz = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx], axis=-1)
+
+
 def quat_rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     """Rotate broadcastable (..., 3) vectors by (..., 4) unit quaternions."""
     q = np.asarray(q, float)
     v = np.asarray(v, float)
     w = q[..., :1]
     u = q[..., 1:]
-    t = 2.0 * np.cross(u, v)
-    return v + w * t + np.cross(u, t)
+    t = 2.0 * cross3(u, v)
+    return v + w * t + cross3(u, t)
 
 
 def axis_angle_to_quat(rotvec: np.ndarray) -> np.ndarray:

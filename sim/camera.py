@@ -1,0 +1,143 @@
+"""A pinhole camera in the OpenCV convention: x right, y down, z along the optical axis; pixel (0, 0)
+is the centre of the top-left pixel. Projection (with optional lens distortion) goes through
+`cv2.projectPoints`; the same camera is added to the MuJoCo scene for rendering, with its
+intrinsics mapped onto MuJoCo's camera attributes so rendered pixels and projected points agree.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from sim.errors import ConfigError
+
+WORLD_UP = np.array([0.0, 0.0, 1.0])
+
+
+@dataclass(frozen=True)
+class PinholeCamera:
+    """Intrinsics from `fov_deg` (horizontal field of view, square pixels, centred principal point)
+    or from explicit fx, fy, cx, cy (pixels). Placed at `position_m`, looking at `look_at_m`.
+    `fps` and `latency_s` are the camera's own clock, independent of the IMUs'."""
+
+    width: int = 640
+    height: int = 480
+    fov_deg: float | None = 60.0
+    fx: float | None = None
+    fy: float | None = None
+    cx: float | None = None
+    cy: float | None = None
+    position_m: tuple[float, float, float] = (4.0, 0.0, 1.2)
+    look_at_m: tuple[float, float, float] = (0.0, 0.0, 1.0)
+    distortion: tuple[float, ...] = ()  # OpenCV k1, k2, p1, p2[, k3]
+    fps: float = 30.0
+    latency_s: float = 0.0
+    name: str = "camera"
+
+    def __post_init__(self) -> None:
+        where = f"camera '{self.name}'"
+        if not (16 <= self.width <= 4096 and 16 <= self.height <= 4096):
+            raise ConfigError(f"{where}: resolution {self.width}x{self.height} is outside 16..4096 pixels")
+        explicit = [self.fx, self.fy, self.cx, self.cy]
+        if any(v is not None for v in explicit):
+            if any(v is None for v in explicit):
+                raise ConfigError(f"{where}: give all of fx, fy, cx, cy, or fov_deg alone")
+            if not (self.fx > 0 and self.fy > 0):
+                raise ConfigError(f"{where}: focal lengths fx={self.fx}, fy={self.fy} must be positive")
+            fov = np.degrees(2 * np.arctan(self.width / (2 * self.fx)))
+        else:
+            if self.fov_deg is None:
+                raise ConfigError(f"{where}: give fov_deg or fx, fy, cx, cy")
+            fov = self.fov_deg
+        if not (10.0 <= fov <= 150.0):
+            raise ConfigError(f"{where}: horizontal field of view {fov:.1f} deg is outside [10, 150]")
+        if len(self.distortion) not in (0, 4, 5) or not np.all(np.isfinite(self.distortion)):
+            raise ConfigError(f"{where}: distortion needs 4 or 5 OpenCV coefficients (k1, k2, p1, p2[, k3])")
+        if not (1.0 <= self.fps <= 240.0):
+            raise ConfigError(f"{where}: frame rate {self.fps} Hz is outside [1, 240]")
+        if not (0.0 <= self.latency_s <= 1.0):
+            raise ConfigError(f"{where}: latency {self.latency_s} s is outside [0, 1]")
+        view = np.asarray(self.look_at_m, float) - np.asarray(self.position_m, float)
+        if np.linalg.norm(view) < 1e-6:
+            raise ConfigError(f"{where}: look_at_m equals position_m")
+        if np.linalg.norm(np.cross(view / np.linalg.norm(view), WORLD_UP)) < 1e-3:
+            raise ConfigError(f"{where}: looking straight up or down is not supported (roll undefined)")
+
+    @property
+    def K(self) -> np.ndarray:
+        if self.fx is not None:
+            fx, fy, cx, cy = self.fx, self.fy, self.cx, self.cy
+        else:
+            fx = fy = self.width / (2 * np.tan(np.radians(self.fov_deg) / 2))
+            cx, cy = (self.width - 1) / 2, (self.height - 1) / 2
+        return np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
+
+    @property
+    def rotation_cam_to_world(self) -> np.ndarray:
+        """Columns: the camera's x (right), y (down), z (forward) axes in the world."""
+        z = np.asarray(self.look_at_m, float) - np.asarray(self.position_m, float)
+        z /= np.linalg.norm(z)
+        x = np.cross(z, WORLD_UP)
+        x /= np.linalg.norm(x)
+        return np.stack([x, np.cross(z, x), z], axis=1)
+
+    def world_to_camera(self, points_w: np.ndarray) -> np.ndarray:
+        """(..., 3) world points in the camera frame."""
+        return (np.asarray(points_w, float) - np.asarray(self.position_m)) @ self.rotation_cam_to_world
+
+    def project(self, points_w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Pixels (..., 2) and depth along the optical axis (...,) of world points."""
+        pts = np.asarray(points_w, float)
+        flat = pts.reshape(-1, 3)
+        R = self.rotation_cam_to_world.T
+        rvec, _ = cv2.Rodrigues(R)
+        tvec = -R @ np.asarray(self.position_m, float)
+        dist = np.asarray(self.distortion, float) if self.distortion else None
+        uv, _ = cv2.projectPoints(flat.reshape(-1, 1, 3), rvec, tvec, self.K, dist)
+        depth = self.world_to_camera(flat)[:, 2]
+        return uv.reshape(*pts.shape[:-1], 2), depth.reshape(pts.shape[:-1])
+
+    def in_image(self, uv: np.ndarray, depth: np.ndarray, margin_px: float = 0.0) -> np.ndarray:
+        u, v = uv[..., 0], uv[..., 1]
+        return ((depth > 0.05) & (u >= -0.5 + margin_px) & (u <= self.width - 0.5 - margin_px)
+                & (v >= -0.5 + margin_px) & (v <= self.height - 0.5 - margin_px))
+
+    def mjcf_attributes(self) -> dict:
+        """Attributes of an equivalent MuJoCo <camera> (MuJoCo looks along -z with y up).
+
+        MuJoCo's principal point is an offset from the image centre with both axes flipped, and
+        its pixel i spans [i, i+1), so OpenCV's (cx, cy) maps to W/2 - (cx + 1/2), H/2 - (cy + 1/2)."""
+        R = self.rotation_cam_to_world
+        x_mj, y_mj = R[:, 0], -R[:, 1]
+        K = self.K
+        fmt = lambda v: " ".join(f"{float(a):.9g}" for a in np.ravel(v))  # noqa: E731
+        return {
+            "pos": fmt(self.position_m),
+            "xyaxes": fmt(np.concatenate([x_mj, y_mj])),
+            "resolution": fmt([self.width, self.height]),
+            "sensorsize": fmt([self.width * 1e-5, self.height * 1e-5]),
+            "focalpixel": fmt([K[0, 0], K[1, 1]]),
+            "principalpixel": fmt([self.width / 2 - (K[0, 2] + 0.5), self.height / 2 - (K[1, 2] + 0.5)]),
+        }
+
+    def describe(self) -> dict:
+        """Intrinsics and extrinsics for a recording's metadata."""
+        return {"name": self.name, "width": self.width, "height": self.height, "K": self.K.tolist(),
+                "distortion": list(self.distortion), "position_m": list(self.position_m),
+                "rotation_cam_to_world": self.rotation_cam_to_world.tolist(), "fps": self.fps,
+                "latency_s": self.latency_s, "convention": "OpenCV: x right, y down, z forward"}
+
+
+@dataclass(frozen=True)
+class CameraFrames:
+    """Timestamps of a camera's frames over a recording (exposure time and delivery time)."""
+
+    exposure_s: np.ndarray
+    delivered_s: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+
+def frame_times(camera: PinholeCamera, duration_s: float) -> CameraFrames:
+    exposure = np.arange(0.0, duration_s + 1e-9, 1.0 / camera.fps)
+    return CameraFrames(exposure_s=exposure, delivered_s=exposure + camera.latency_s)

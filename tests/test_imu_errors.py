@@ -1,0 +1,100 @@
+import numpy as np
+import pytest
+from scipy.signal import welch
+
+from sim.errors import ConfigError
+from sim.frames import quat_conjugate, quat_multiply
+from sim.imu_errors import (PROFILES, MagneticZone, apply_imu_errors, expected_heading_drift_deg,
+                            heading_error_deg)
+from sim.procedural.library import make_clip
+from sim.replay import replay
+
+FPS = 100.0
+
+
+@pytest.fixture(scope="module")
+def static_recording():
+    first = make_clip("idle", seed=0, fps=FPS, duration_s=1.0)
+    T = int(60 * FPS) + 1
+    statue = first.with_(local_quats=np.repeat(first.local_quats[:1], T, axis=0),
+                         root_pos_m=np.repeat(first.root_pos_m[:1], T, axis=0))
+    return replay(statue)
+
+
+def _errors(rec, fps, **kw):
+    return apply_imu_errors(rec["imu_accel_ideal_mps2"], rec["imu_gyro_ideal_radps"], rec["imu_quat_ideal"],
+                            rec["gt_imu_pos_m"], fps, **kw)
+
+
+def _reported_truth(rec, out):
+    """The true orientation in the same terms as the reported one: strapped sensor, IMU global frame."""
+    world = quat_multiply(rec["imu_quat_ideal"], out.misalignment[None])
+    return quat_multiply(quat_conjugate(out.global_to_world)[None, None], world)
+
+
+@pytest.mark.parametrize("name", ["xsens", "consumer"])
+def test_noise_density_measured_from_a_static_recording_matches_the_profile(static_recording, name):
+    out = _errors(static_recording, FPS, imu=name, seed=3)
+    p = PROFILES[name]
+    for signal, density in ((out.gyro_radps, p.gyro_noise_dps_rthz * np.pi / 180),
+                            (out.accel_mps2, p.accel_noise_mps2_rthz)):
+        x = signal - signal.mean(axis=0)
+        f, pxx = welch(x, fs=FPS, nperseg=1024, axis=0)
+        band = (f > 5) & (f < 40)  # above the bias processes, below Nyquist
+        measured = np.sqrt(pxx[band].mean(axis=0) / 2)  # one-sided PSD of white noise is 2 N^2
+        np.testing.assert_allclose(measured, density, rtol=0.10)
+
+
+def test_heading_drift_without_magnetometer_matches_the_profile(static_recording):
+    p = PROFILES["xsens"]
+    drifts = []
+    for seed in range(8):
+        out = _errors(static_recording, FPS, imu="xsens", seed=seed, use_magnetometer=False)
+        err = heading_error_deg(out.orientation, _reported_truth(static_recording, out))
+        drifts.append(err[-1] - err[0])
+    rms = float(np.sqrt(np.mean(np.square(drifts))))
+    expected = expected_heading_drift_deg(p, 60.0)
+    assert 0.6 * expected < rms < 1.5 * expected, (rms, expected)
+    with_mag = _errors(static_recording, FPS, imu="xsens", seed=0)
+    err = heading_error_deg(with_mag.orientation, _reported_truth(static_recording, with_mag))
+    assert np.abs(err[-100:]).max() < 1.0  # the magnetometer holds the heading
+
+
+def test_heading_errs_inside_a_magnetic_disturbance_zone_and_not_outside():
+    walk = make_clip("walk", seed=0, duration_s=12.0, speed_mps=1.2, fps=60.0)
+    rec = replay(walk)
+    pelvis = rec["gt_root_pos_m"]
+    zone = MagneticZone(center_m=(float(pelvis[-1, 0]) - 1.5, 0.0, 0.5), radius_m=1.2, strength_ut=20.0)
+    out = _errors(rec, 60.0, imu="xsens", seed=1, zones=(zone,))
+    err = np.abs(heading_error_deg(out.orientation, _reported_truth(rec, out)))[:, 5]  # pelvis sensor
+    distance = np.linalg.norm(rec["gt_imu_pos_m"][:, 5] - np.array(zone.center_m), axis=1)
+    outside = distance > 2.5 * zone.radius_m
+    inside = distance < zone.radius_m
+    assert inside.any() and outside.any()
+    assert err[outside].max() < 3.0
+    assert err[inside].max() > 8.0
+
+
+def test_estimator_values_come_from_the_erroneous_readings(static_recording):
+    out = _errors(static_recording, FPS, imu="consumer", seed=2)
+    # At rest the reported free acceleration is not zero: tilt error and accelerometer bias leak in.
+    assert np.abs(out.free_accel_mps2[100:].mean(axis=0)).max() > 0.01
+    ideal = _errors(static_recording, FPS, imu="ideal", seed=2)
+    assert np.abs(ideal.free_accel_mps2).max() < 1e-6
+    # dropped samples repeat the previous one
+    drops = np.flatnonzero(~out.valid[:, 0])
+    assert drops.size > 0
+    k = drops[0]
+    np.testing.assert_array_equal(out.gyro_radps[k, 0], out.gyro_radps[k - 1, 0])
+
+
+def test_same_seed_same_errors_and_bad_settings_rejected(static_recording):
+    a = _errors(static_recording, FPS, imu="xsens", seed=5)
+    b = _errors(static_recording, FPS, imu="xsens", seed=5)
+    assert a.gyro_radps.tobytes() == b.gyro_radps.tobytes()
+    with pytest.raises(ConfigError, match="unknown IMU profile"):
+        _errors(static_recording, FPS, imu="military")
+    with pytest.raises(ConfigError, match="non-negative"):
+        PROFILES["xsens"].with_(gyro_noise_dps_rthz=-1.0)
+    with pytest.raises(ConfigError, match="mode"):
+        _errors(static_recording, FPS, mode="magic")
