@@ -128,9 +128,9 @@ _LANDMARK_TABLE = _mirror_pairs([
     ("left_shoulder", "l_shoulder", (0.0, 0.0, 0.01)),
     ("left_elbow", "l_elbow", (0.0, 0.0, 0.0)),
     ("left_wrist", "l_wrist", (0.0, 0.0, 0.0)),
-    ("left_pinky", "l_hand", (-0.032, 0.012, 0.0)),
-    ("left_index", "l_hand", (0.032, 0.012, 0.0)),
-    ("left_thumb", "l_wrist", (0.045, 0.04, -0.015)),
+    ("left_pinky", "l_hand", (-0.016, 0.02, 0.0)),  # knuckles, on the fingers' capsule
+    ("left_index", "l_hand", (0.016, 0.02, 0.0)),
+    ("left_thumb", "l_wrist", (0.036, 0.05, -0.01)),  # on the palm's edge
     ("left_hip", "l_hip", (0.0, 0.0, 0.0)),
     ("left_knee", "l_knee", (0.0, 0.0, 0.0)),
     ("left_ankle", "l_ankle", (0.0, 0.0, 0.0)),

@@ -1,0 +1,208 @@
+"""Scenes around the humanoid: floor, walls, occluders (static, or a panel moving in on a schedule),
+lights with an intensity schedule, magnetic disturbance zones, and the cameras that watch.
+
+A `Scene` is a plain description; `build_scene` compiles it with the humanoid into one MuJoCo
+model (through `dm_control.mjcf`) and returns the indices that the visibility and rendering code
+need. Shadows are off (they dominate software-rendering cost).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from sim.camera import PinholeCamera
+from sim.errors import ConfigError
+from sim.humanoid import Humanoid, build_arena, build_world
+from sim.imu_errors import MagneticZone
+from sim.skeleton import Skeleton
+
+OCCLUDER_GROUP = 1
+_OCCLUDER_RGBA = "0.35 0.45 0.6 1"
+
+
+@dataclass(frozen=True)
+class Box:
+    """A static box: centre (m), full size (m), yaw (deg)."""
+
+    center_m: tuple[float, float, float]
+    size_m: tuple[float, float, float]
+    yaw_deg: float = 0.0
+    name: str = "box"
+
+
+@dataclass(frozen=True)
+class Wall:
+    """A wall from `start_xy` to `end_xy` on the floor."""
+
+    start_xy: tuple[float, float]
+    end_xy: tuple[float, float]
+    height_m: float = 2.5
+    thickness_m: float = 0.12
+    name: str = "wall"
+
+
+@dataclass(frozen=True)
+class Pillar:
+    center_xy: tuple[float, float]
+    radius_m: float = 0.2
+    height_m: float = 2.5
+    name: str = "pillar"
+
+
+@dataclass(frozen=True)
+class MovingPanel:
+    """A panel (full size w x h x thickness, m) sliding from `start_m` to `end_m` between times."""
+
+    size_m: tuple[float, float, float]
+    start_m: tuple[float, float, float]
+    end_m: tuple[float, float, float]
+    t_start_s: float
+    t_end_s: float
+    yaw_deg: float = 0.0
+    name: str = "panel"
+
+    def position_at(self, t_s: np.ndarray) -> np.ndarray:
+        u = np.clip((np.asarray(t_s, float) - self.t_start_s) / max(self.t_end_s - self.t_start_s, 1e-9), 0, 1)
+        u = u * u * (3 - 2 * u)
+        return np.asarray(self.start_m) + u[..., None] * (np.asarray(self.end_m) - np.asarray(self.start_m))
+
+
+@dataclass(frozen=True)
+class Light:
+    """A light; `schedule` is ((t_s, level), ...) with level 0 (off) .. 1 (full), linear between."""
+
+    position_m: tuple[float, float, float] = (0.0, 0.0, 4.0)
+    direction: tuple[float, float, float] = (0.0, 0.0, -1.0)
+    schedule: tuple[tuple[float, float], ...] = ()
+    directional: bool = True
+    name: str = "light"
+
+    def level_at(self, t_s: np.ndarray) -> np.ndarray:
+        t = np.asarray(t_s, float)
+        if not self.schedule:
+            return np.ones_like(t)
+        times, levels = zip(*self.schedule)
+        return np.interp(t, times, levels)
+
+
+@dataclass(frozen=True)
+class Scene:
+    occluders: tuple = ()
+    lights: tuple[Light, ...] = (Light(),)
+    magnetic_zones: tuple[MagneticZone, ...] = ()
+    cameras: tuple[PinholeCamera, ...] = (PinholeCamera(),)
+    name: str = "scene"
+
+    def __post_init__(self) -> None:
+        names = [c.name for c in self.cameras]
+        if len(set(names)) != len(names):
+            raise ConfigError(f"scene '{self.name}': camera names must be unique ({names})")
+        for light in self.lights:
+            for t, level in light.schedule:
+                if not (0.0 <= level <= 1.0):
+                    raise ConfigError(f"light '{light.name}': level {level} at {t} s is outside [0, 1]")
+
+    def light_level(self, t_s: np.ndarray) -> np.ndarray:
+        """Scene brightness 0..1 at times t (the brightest light)."""
+        return np.max([light.level_at(t_s) for light in self.lights], axis=0) if self.lights else np.zeros_like(t_s)
+
+
+@dataclass
+class SceneModel:
+    """A compiled scene: the humanoid world plus the scene's own indices."""
+
+    scene: Scene
+    humanoid: Humanoid
+    occluder_geom_ids: np.ndarray
+    panel_mocap_ids: np.ndarray  # one per MovingPanel, in scene order
+    light_ids: np.ndarray
+    camera_ids: dict[str, int]
+    light_diffuse: np.ndarray  # (L, 3) full-intensity diffuse colour
+
+    @property
+    def model(self) -> mujoco.MjModel:
+        return self.humanoid.model
+
+    def pose(self, data: mujoco.MjData, qpos: np.ndarray, t_s: float) -> None:
+        """Put the world in its state at time t: body pose, panels, lights, then kinematics
+        (mj_camlight too: cameras and lights are placed there, not in mj_kinematics)."""
+        data.qpos[:] = qpos
+        self.apply_time(data, t_s)
+        mujoco.mj_kinematics(self.model, data)
+        mujoco.mj_camlight(self.model, data)
+
+    def apply_time(self, data: mujoco.MjData, t_s: float) -> None:
+        """Panels and lights as they are at time t (call before kinematics / rendering)."""
+        panels = [o for o in self.scene.occluders if isinstance(o, MovingPanel)]
+        for panel, mocap in zip(panels, self.panel_mocap_ids):
+            data.mocap_pos[mocap] = panel.position_at(np.array(t_s))
+        for light, lid, diffuse in zip(self.scene.lights, self.light_ids, self.light_diffuse):
+            self.model.light_diffuse[lid] = diffuse * float(light.level_at(np.array(t_s)))
+
+
+def _quat_yaw(deg: float) -> str:
+    a = np.radians(deg) / 2
+    return f"{np.cos(a):.9g} 0 0 {np.sin(a):.9g}"
+
+
+def build_scene(scene: Scene, skeleton: Skeleton | None = None) -> SceneModel:
+    arena = build_arena()
+    arena.find("light", "sun").remove()  # the scene's own lights are all the light there is
+    arena.visual.headlight.ambient = "0 0 0"
+    arena.visual.headlight.diffuse = "0 0 0"
+    arena.visual.headlight.specular = "0 0 0"
+    wb = arena.worldbody
+    for i, item in enumerate(scene.occluders):
+        name = f"{item.name}{i}"
+        common = dict(contype=0, conaffinity=0, group=OCCLUDER_GROUP, rgba=_OCCLUDER_RGBA)
+        if isinstance(item, Box):
+            wb.add("geom", name=name, type="box", pos=" ".join(map(str, item.center_m)),
+                   size=" ".join(str(s / 2) for s in item.size_m), quat=_quat_yaw(item.yaw_deg), **common)
+        elif isinstance(item, Wall):
+            a, b = np.array(item.start_xy, float), np.array(item.end_xy, float)
+            length = float(np.linalg.norm(b - a))
+            if length < 1e-3:
+                raise ConfigError(f"wall '{item.name}': start and end coincide")
+            yaw = np.degrees(np.arctan2(*(b - a)[::-1]))
+            c = (a + b) / 2
+            wb.add("geom", name=name, type="box", pos=f"{c[0]} {c[1]} {item.height_m / 2}",
+                   size=f"{length / 2} {item.thickness_m / 2} {item.height_m / 2}", quat=_quat_yaw(yaw), **common)
+        elif isinstance(item, Pillar):
+            wb.add("geom", name=name, type="cylinder",
+                   pos=f"{item.center_xy[0]} {item.center_xy[1]} {item.height_m / 2}",
+                   size=f"{item.radius_m} {item.height_m / 2}", **common)
+        elif isinstance(item, MovingPanel):
+            body = wb.add("body", name=name, mocap="true", pos=" ".join(map(str, item.start_m)),
+                          quat=_quat_yaw(item.yaw_deg))
+            body.add("geom", name=f"{name}_geom", type="box", size=" ".join(str(s / 2) for s in item.size_m),
+                     **common)
+        else:
+            raise ConfigError(f"scene '{scene.name}': unknown occluder {item!r}")
+    for light in scene.lights:
+        wb.add("light", name=light.name, pos=" ".join(map(str, light.position_m)),
+               dir=" ".join(map(str, light.direction)), directional=str(light.directional).lower(),
+               castshadow="false", diffuse="0.8 0.8 0.8")
+    for cam in scene.cameras:
+        wb.add("camera", name=cam.name, **cam.mjcf_attributes())
+    h = build_world(skeleton, arena)
+    m = h.model
+
+    def ids(kind, names):
+        return np.array([mujoco.mj_name2id(m, kind, n) for n in names], dtype=int)
+
+    occ_names = [f"{o.name}{i}" + ("_geom" if isinstance(o, MovingPanel) else "")
+                 for i, o in enumerate(scene.occluders)]
+    panel_bodies = ids(mujoco.mjtObj.mjOBJ_BODY,
+                       [f"{o.name}{i}" for i, o in enumerate(scene.occluders) if isinstance(o, MovingPanel)])
+    light_ids = ids(mujoco.mjtObj.mjOBJ_LIGHT, [light.name for light in scene.lights])
+    return SceneModel(
+        scene=scene, humanoid=h, occluder_geom_ids=ids(mujoco.mjtObj.mjOBJ_GEOM, occ_names),
+        panel_mocap_ids=np.array([m.body_mocapid[b] for b in panel_bodies], dtype=int),
+        light_ids=light_ids,
+        camera_ids={c.name: int(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, c.name)) for c in scene.cameras},
+        light_diffuse=m.light_diffuse[light_ids].copy() if len(light_ids) else np.zeros((0, 3)),
+    )
+

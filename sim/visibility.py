@@ -1,0 +1,112 @@
+"""Which of the 33 landmarks a camera sees, decided two ways.
+
+- Rendering (the reference): MuJoCo's segmentation buffer, off-screen; a landmark counts as seen
+  where the pixel it projects to shows its own body part (its body or the parent body it is
+  jointed to, since joint landmarks sit inside both).
+- Ray casting (the fast path): `mj_multiRay` from the camera centre to each landmark; seen if the
+  first geom hit belongs to its own body part, or nothing is hit before the landmark.
+
+Landmarks projecting outside the image, or behind the camera, are out of view.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from sim import anatomy
+from sim.camera import PinholeCamera
+from sim.scene import SceneModel
+from sim.skeleton import JOINT_INDEX, PARENTS
+
+VISIBLE, OCCLUDED, OUT_OF_VIEW = 0, 1, 2
+STATUS_NAMES = ("visible", "occluded", "out_of_view")
+
+
+def owner_bodies(scene_model: SceneModel) -> np.ndarray:
+    """(33, 2) MuJoCo body ids of each landmark's body and its parent."""
+    h = scene_model.humanoid
+    skel = h.skeleton
+    out = []
+    for site in anatomy.landmark_sites(skel):
+        j = JOINT_INDEX[site.body]
+        out.append([h.body_ids[j], h.body_ids[max(PARENTS[j], 0)]])
+    return np.array(out)
+
+
+class RayVisibility:
+    """Visibility by ray casting; reuse one per scene and camera."""
+
+    def __init__(self, scene_model: SceneModel, camera: PinholeCamera):
+        self.sm, self.camera = scene_model, camera
+        self.owners = owner_bodies(scene_model)
+        self._geom_body = scene_model.model.geom_bodyid
+        self._ids = np.full(anatomy.NUM_LANDMARKS, -1, dtype=np.int32)
+        self._dist = np.zeros(anatomy.NUM_LANDMARKS)
+
+    def status(self, data: mujoco.MjData, landmarks_w: np.ndarray) -> np.ndarray:
+        """(33,) status for the current kinematic state (geom poses must be up to date)."""
+        uv, depth = self.camera.project(landmarks_w)
+        inside = self.camera.in_image(uv, depth)
+        origin = np.asarray(self.camera.position_m, float)
+        vec = landmarks_w - origin
+        length = np.linalg.norm(vec, axis=1)
+        unit = vec / length[:, None]
+        mujoco.mj_multiRay(self.sm.model, data, origin, unit.ravel(), None, 1, -1, self._ids, self._dist,
+                           None, len(unit), float(length.max() + 1.0))
+        hit_body = np.where(self._ids >= 0, self._geom_body[np.maximum(self._ids, 0)], -1)
+        own = (hit_body[:, None] == self.owners).any(axis=1)
+        clear = (self._ids < 0) | (self._dist >= length - 1e-3)
+        status = np.where(own | clear, VISIBLE, OCCLUDED)
+        return np.where(inside, status, OUT_OF_VIEW).astype(np.int8)
+
+
+class RenderVisibility:
+    """Visibility from the segmentation buffer, plus the RGB frame (for brightness and video)."""
+
+    def __init__(self, scene_model: SceneModel, camera: PinholeCamera):
+        self.sm, self.camera = scene_model, camera
+        self.owners = owner_bodies(scene_model)
+        self.renderer = mujoco.Renderer(scene_model.model, camera.height, camera.width)
+        self.option = mujoco.MjvOption()
+        self.option.sitegroup[:] = 0  # sites are markers, not surfaces
+        self._geom_body = scene_model.model.geom_bodyid
+
+    def segmentation(self, data: mujoco.MjData) -> np.ndarray:
+        self.renderer.enable_segmentation_rendering()
+        self.renderer.update_scene(data, camera=self.camera.name, scene_option=self.option)
+        seg = self.renderer.render()
+        self.renderer.disable_segmentation_rendering()
+        return seg
+
+    def rgb(self, data: mujoco.MjData) -> np.ndarray:
+        self.renderer.update_scene(data, camera=self.camera.name, scene_option=self.option)
+        return self.renderer.render()
+
+    def status(self, data: mujoco.MjData, landmarks_w: np.ndarray, seg: np.ndarray | None = None) -> np.ndarray:
+        seg = self.segmentation(data) if seg is None else seg
+        uv, depth = self.camera.project(landmarks_w)
+        inside = self.camera.in_image(uv, depth)
+        px = np.clip(np.rint(uv).astype(int), 0, [self.camera.width - 1, self.camera.height - 1])
+        obj = seg[px[:, 1], px[:, 0], 0]
+        kind = seg[px[:, 1], px[:, 0], 1]
+        is_geom = (kind == mujoco.mjtObj.mjOBJ_GEOM) & (obj >= 0)
+        body = np.where(is_geom, self._geom_body[np.maximum(obj, 0)], -1)
+        own = (body[:, None] == self.owners).any(axis=1)
+        status = np.where(own, VISIBLE, OCCLUDED)
+        return np.where(inside, status, OUT_OF_VIEW).astype(np.int8)
+
+    def close(self) -> None:
+        self.renderer.close()
+
+
+def brightness(rgb: np.ndarray, uv: np.ndarray | None = None) -> float:
+    """Mean luminance 0..1 of the frame, or of the box around the given pixels when there are any."""
+    img = rgb
+    if uv is not None and len(uv):
+        lo = np.clip(np.floor(uv.min(axis=0)).astype(int), 0, [rgb.shape[1] - 1, rgb.shape[0] - 1])
+        hi = np.clip(np.ceil(uv.max(axis=0)).astype(int) + 1, 1, [rgb.shape[1], rgb.shape[0]])
+        if (hi > lo).all():
+            img = rgb[lo[1]:hi[1], lo[0]:hi[0]]
+    lum = 0.299 * img[..., 0] + 0.587 * img[..., 1] + 0.114 * img[..., 2]
+    return float(lum.mean() / 255.0)
