@@ -19,7 +19,7 @@ import numpy as np
 
 from sim.errors import RecordingError
 
-SCHEMA_VERSION = "1.0"
+SCHEMA_VERSION = "1.1"
 
 # Axis names: T frames of the IMU clock, J=24 joints, S=6 IMUs, L=33 landmarks, P surface points,
 # Q qpos size, V qvel size.
@@ -47,6 +47,26 @@ SCHEMA: dict[str, tuple[tuple[str, ...], str, str, str]] = {
     "gt_qvel": (("T", "V"), "float64", "mixed", "MuJoCo qvel from finite differences"),
     "gt_qacc": (("T", "V"), "float64", "mixed", "MuJoCo qacc from finite differences"),
 }
+# Streams a sensor-realism session adds (sim.session); validated when present. F: camera frames,
+# K: faults in the schedule.
+OPTIONAL_SCHEMA: dict[str, tuple[tuple[str, ...], str, str, str]] = {
+    "imu_accel_mps2": (("T", "S", 3), "float64", "m/s^2", "accelerometer with errors, strapped sensor frame"),
+    "imu_gyro_radps": (("T", "S", 3), "float64", "rad/s", "gyro with errors"),
+    "imu_mag_ut": (("T", "S", 3), "float64", "uT", "magnetometer with errors and disturbances"),
+    "imu_valid": (("T", "S"), "bool", "1", "False where the sample was dropped (the value repeats)"),
+    "imu_gyro_bias_radps": (("T", "S", 3), "float64", "rad/s", "gyro bias applied (ground truth)"),
+    "cam_time_s": (("F",), "float64", "s", "exposure time of each camera frame"),
+    "cam_delivered_s": (("F",), "float64", "s", "time the frame reaches the estimator (latency)"),
+    "cam_frame_valid": (("F",), "bool", "1", "False: no frame (camera off or frame dropped)"),
+    "cam_keypoints_px": (("F", "L", 2), "float64", "px", "detected keypoints (0 where none)"),
+    "cam_confidence": (("F", "L"), "float64", "1", "detector confidence per keypoint (0 where none)"),
+    "cam_detected": (("F",), "bool", "1", "the detector reported a person"),
+    "cam_true_px": (("F", "L", 2), "float64", "px", "true projections of the landmarks"),
+    "cam_landmark_status": (("F", "L"), "int8", "1", "0 in view and seen, 1 occluded, 2 out of view"),
+    "cam_phase": (("F",), "int8", "1", "0 visible, 1 partly occluded, 2 hidden, 3 out of view, 4 dark"),
+    "cam_brightness": (("F",), "float64", "1", "image brightness 0..1 (measured when rendering)"),
+    "fault_active": (("T", "K"), "bool", "1", "which fault of the schedule is active, IMU clock"),
+}
 FIXED_AXES = {"J": 24, "S": 6, "L": 33}
 _META_KEY = "__meta__.json"
 
@@ -73,7 +93,11 @@ class Recording:
         if missing:
             raise RecordingError(f"{where}: missing streams {', '.join(missing)}")
         sizes: dict[str, int] = dict(FIXED_AXES)
-        for name, (axes, dtype, _, _) in SCHEMA.items():
+        unknown = sorted(set(self.streams) - set(SCHEMA) - set(OPTIONAL_SCHEMA))
+        if unknown:
+            raise RecordingError(f"{where}: unknown streams {', '.join(unknown)}")
+        schema = dict(SCHEMA, **{k: v for k, v in OPTIONAL_SCHEMA.items() if k in self.streams})
+        for name, (axes, dtype, _, _) in schema.items():
             a = self.streams[name]
             if a.dtype != np.dtype(dtype):
                 raise RecordingError(f"{where}: stream '{name}' has dtype {a.dtype}, expected {dtype}")

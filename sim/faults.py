@@ -1,0 +1,88 @@
+"""Fault schedules: what goes wrong, and when, in a simulated session.
+
+A fault starts at a time or at an event seen in the ground truth (e.g. "when the pelvis crosses
+x = 2 m") and lasts a duration (or to the end). The simulator applies each kind to its stream and
+records when it was active.
+
+Kinds and their parameters:
+  camera_off          the camera delivers no frames
+  frame_drops         probability: each camera frame is lost with this probability
+  detection_loss      the 2D detector finds no person
+  light               level (0..1), fade_s: the lights fade to `level` over `fade_s`, and back after
+  occluder            panel (index among the scene's moving panels): the panel slides in at the start
+  imu_dropout         sensor (IMU name): the sensor delivers no samples
+  bias_step           sensor, gyro_dps (3 values): the gyro bias steps by this much
+  magnetic            zone (index among the scene's magnetic zones): the disturbance is present
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from sim.anatomy import IMU_NAMES
+from sim.errors import ConfigError
+
+KINDS = ("camera_off", "frame_drops", "detection_loss", "light", "occluder", "imu_dropout", "bias_step",
+         "magnetic")
+EVENTS = {"pelvis_x_above": (0, 1.0), "pelvis_x_below": (0, -1.0), "pelvis_y_above": (1, 1.0),
+          "pelvis_y_below": (1, -1.0)}
+
+
+@dataclass(frozen=True)
+class Fault:
+    kind: str
+    start_s: float | None = None
+    event: tuple[str, float] | None = None  # e.g. ("pelvis_x_above", 2.0)
+    duration_s: float | None = None  # None: to the end
+    params: dict = field(default_factory=dict)
+
+    def validate(self, n_panels: int = 0, n_zones: int = 0) -> None:
+        where = f"fault '{self.kind}'"
+        if self.kind not in KINDS:
+            raise ConfigError(f"{where}: unknown kind; known: {', '.join(KINDS)}")
+        if (self.start_s is None) == (self.event is None):
+            raise ConfigError(f"{where}: give exactly one of start_s or event")
+        if self.start_s is not None and not (np.isfinite(self.start_s) and self.start_s >= 0):
+            raise ConfigError(f"{where}: start_s={self.start_s} must be a time >= 0")
+        if self.event is not None and self.event[0] not in EVENTS:
+            raise ConfigError(f"{where}: unknown event '{self.event[0]}'; known: {', '.join(EVENTS)}")
+        if self.duration_s is not None and not (self.duration_s > 0):
+            raise ConfigError(f"{where}: duration_s={self.duration_s} must be positive")
+        if self.kind in ("imu_dropout", "bias_step") and self.params.get("sensor") not in IMU_NAMES:
+            raise ConfigError(f"{where}: sensor {self.params.get('sensor')!r} does not exist; "
+                              f"sensors: {', '.join(IMU_NAMES)}")
+        if self.kind == "bias_step" and np.shape(self.params.get("gyro_dps", ())) != (3,):
+            raise ConfigError(f"{where}: gyro_dps needs 3 values (deg/s)")
+        if self.kind == "frame_drops" and not (0 <= self.params.get("probability", -1) < 1):
+            raise ConfigError(f"{where}: probability must be in [0, 1)")
+        if self.kind == "light" and not (0 <= self.params.get("level", -1) <= 1):
+            raise ConfigError(f"{where}: level must be in [0, 1]")
+        if self.kind == "occluder" and not (0 <= self.params.get("panel", -1) < n_panels):
+            raise ConfigError(f"{where}: panel {self.params.get('panel')!r} is not one of the scene's "
+                              f"{n_panels} moving panels")
+        if self.kind == "magnetic" and not (0 <= self.params.get("zone", -1) < n_zones):
+            raise ConfigError(f"{where}: zone {self.params.get('zone')!r} is not one of the scene's "
+                              f"{n_zones} magnetic zones")
+
+    def interval(self, times_s: np.ndarray, pelvis_m: np.ndarray) -> tuple[float, float]:
+        """(start, end) in seconds; start is inf when the event never happens."""
+        if self.start_s is not None:
+            start = self.start_s
+        else:
+            axis, sign = EVENTS[self.event[0]]
+            hit = np.flatnonzero(sign * (pelvis_m[:, axis] - self.event[1]) > 0)
+            start = float(times_s[hit[0]]) if hit.size else np.inf
+        end = np.inf if self.duration_s is None else start + self.duration_s
+        return start, end
+
+
+def activity(faults: tuple[Fault, ...], times_s: np.ndarray, imu_times_s: np.ndarray,
+             pelvis_m: np.ndarray) -> np.ndarray:
+    """(len(times_s), K) bool: which fault is active at each time (events read on the IMU clock)."""
+    out = np.zeros((len(times_s), len(faults)), bool)
+    for k, f in enumerate(faults):
+        start, end = f.interval(imu_times_s, pelvis_m)
+        out[:, k] = (times_s >= start) & (times_s < end)
+    return out

@@ -1,0 +1,48 @@
+"""Overlay video: the rendered camera view with the detected keypoints drawn, coloured by
+confidence (red = 0 to green = 1), and the visibility phase written on each frame. MP4 via OpenCV,
+written to a temporary file and renamed into place."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from sim.errors import ConfigError
+
+PHASE_NAMES = ("visible", "partly occluded", "hidden", "out of view", "dark")
+
+
+def write_overlay_video(path: str | os.PathLike, frames_rgb: list[np.ndarray], keypoints_px: np.ndarray,
+                        confidence: np.ndarray, phase: np.ndarray, frame_valid: np.ndarray, fps: float) -> Path:
+    path = Path(path)
+    if path.suffix.lower() != ".mp4":
+        raise ConfigError(f"{path}: the overlay video is written as .mp4")
+    if not frames_rgb:
+        raise ConfigError(f"{path}: no frames to write")
+    h, w = frames_rgb[0].shape[:2]
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.stem}.tmp.mp4")
+    writer = cv2.VideoWriter(str(tmp), cv2.VideoWriter_fourcc(*"mp4v"), float(fps), (w, h))
+    if not writer.isOpened():
+        raise ConfigError(f"{path}: OpenCV cannot open an MP4 writer here")
+    try:
+        for i, rgb in enumerate(frames_rgb):
+            img = np.ascontiguousarray(rgb[..., ::-1])
+            if not frame_valid[i]:
+                img = (img * 0.3).astype(np.uint8)
+                cv2.putText(img, "no frame", (8, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 1)
+            else:
+                for (u, v), c in zip(keypoints_px[i], confidence[i]):
+                    if c > 0:
+                        color = (0, int(255 * c), int(255 * (1 - c)))
+                        cv2.circle(img, (int(round(u)), int(round(v))), 3, color, -1)
+                cv2.putText(img, PHASE_NAMES[int(phase[i])], (8, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.5,
+                            (255, 255, 255), 1)
+            writer.write(img)
+    finally:
+        writer.release()
+    os.replace(tmp, path)
+    return path

@@ -1,0 +1,238 @@
+"""A simulated capture session: a motion in a scene, watched by a camera and felt by six IMUs, with
+the sensors' errors and a fault schedule applied. Produces one Recording.
+
+    setup = SensorSetup(scene=Scene(...), imu="xsens", detector="mediapipe")
+    recording = simulate(make_clip("walk", seed=1), setup, seed=1)
+
+Data flows one way: motion -> kinematic replay (ideal signals, ground truth) -> IMU error model
+-> camera frames (visibility by ray casting or rendering) -> detector model -> Recording.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from sim.anatomy import IMU_NAMES, NUM_LANDMARKS
+from sim.camera import PinholeCamera
+from sim.detector import DetectorProfile, detect, detector_profile
+from sim.errors import ConfigError
+from sim.faults import Fault, activity
+from sim.frames import quat_rotate
+from sim.humanoid import qpos_from_pose
+from sim.imu_errors import ImuProfile, apply_imu_errors, profile
+from sim.motion import Motion
+from sim.recording import Recording
+from sim.replay import Replayer
+from sim.scene import Box, MovingPanel, Scene, SceneModel, build_scene
+from sim.skeleton import Skeleton
+from sim.visibility import OCCLUDED, OUT_OF_VIEW, VISIBLE, RayVisibility, RenderVisibility, brightness
+
+PHASES = ("visible", "partly_occluded", "hidden", "out_of_view", "dark")
+DARK_BELOW = 0.08  # scene brightness under which a frame counts as dark
+
+
+@dataclass(frozen=True)
+class SensorSetup:
+    scene: Scene = Scene()
+    imu: str | ImuProfile = "xsens"
+    imu_mode: str = "filter"  # or "parametric"
+    use_magnetometer: bool = True
+    detector: str | DetectorProfile = "mediapipe"
+    visibility: str = "ray"  # or "render"
+    faults: tuple[Fault, ...] = ()
+
+
+def _check(setup: SensorSetup, motion: Motion) -> None:
+    """Everything that can be checked before anything is simulated."""
+    profile(setup.imu)
+    detector_profile(setup.detector)
+    if setup.imu_mode not in ("filter", "parametric"):
+        raise ConfigError(f"imu_mode '{setup.imu_mode}': use 'filter' or 'parametric'")
+    if setup.visibility not in ("ray", "render"):
+        raise ConfigError(f"visibility '{setup.visibility}': use 'ray' or 'render'")
+    if not setup.scene.cameras:
+        raise ConfigError(f"scene '{setup.scene.name}' has no camera")
+    panels = [o for o in setup.scene.occluders if isinstance(o, MovingPanel)]
+    for fault in setup.faults:
+        fault.validate(n_panels=len(panels), n_zones=len(setup.scene.magnetic_zones))
+    cam = setup.scene.cameras[0]
+    pos = np.asarray(cam.position_m, float)
+    for o in setup.scene.occluders:
+        if isinstance(o, Box):
+            local = np.abs(pos - np.asarray(o.center_m))  # yaw ignored: a conservative inside test
+            if np.all(local <= np.asarray(o.size_m) / 2 + 0.05):
+                raise ConfigError(f"camera '{cam.name}' at {cam.position_m} is inside occluder '{o.name}'")
+    body = motion.root_pos_m + np.array([0.0, 0.0, 0.0])
+    uv, depth = cam.project(body)
+    if not cam.in_image(uv, depth).any():
+        raise ConfigError(f"camera '{cam.name}' never sees the person: the pelvis is outside its view "
+                          f"for the whole clip (position {cam.position_m}, looking at {cam.look_at_m})")
+
+
+def simulate(motion: Motion, setup: SensorSetup = SensorSetup(), seed: int = 0,
+             video_path: str | None = None) -> Recording:
+    _check(setup, motion)
+    scene = setup.scene
+    camera = scene.cameras[0]
+    sm = build_scene(scene, Skeleton(motion.shape))
+    ideal = Replayer(sm.humanoid).replay(motion)
+    fps = motion.fps
+    t_imu = ideal["time_s"]
+    pelvis = ideal["gt_root_pos_m"]
+    active_imu = activity(setup.faults, t_imu, t_imu, pelvis)
+
+    # Scheduled faults on the IMUs and the magnetic field.
+    T, S = len(t_imu), len(IMU_NAMES)
+    dropout = np.zeros((T, S), bool)
+    bias_steps = np.zeros((T, S, 3))
+    zone_active = np.zeros((T, len(scene.magnetic_zones)))
+    zone_faulted = np.zeros(len(scene.magnetic_zones), bool)
+    for k, fault in enumerate(setup.faults):
+        if fault.kind == "imu_dropout":
+            dropout[:, IMU_NAMES.index(fault.params["sensor"])] |= active_imu[:, k]
+        elif fault.kind == "bias_step":
+            s = IMU_NAMES.index(fault.params["sensor"])
+            bias_steps[:, s] += active_imu[:, k, None] * np.radians(np.asarray(fault.params["gyro_dps"], float))
+        elif fault.kind == "magnetic":
+            zone_active[:, fault.params["zone"]] = np.maximum(zone_active[:, fault.params["zone"]], active_imu[:, k])
+            zone_faulted[fault.params["zone"]] = True
+    zone_active[:, ~zone_faulted] = 1.0  # zones without a fault are always there
+    imu = apply_imu_errors(ideal["imu_accel_ideal_mps2"], ideal["imu_gyro_ideal_radps"], ideal["imu_quat_ideal"],
+                           ideal["gt_imu_pos_m"], fps, setup.imu, setup.imu_mode, seed=seed,
+                           use_magnetometer=setup.use_magnetometer,
+                           magnetic_field_ut=sm.model.opt.magnetic.copy(), zones=scene.magnetic_zones,
+                           zone_active=zone_active, gyro_bias_steps=bias_steps, dropout=dropout)
+
+    camera_streams = _camera(sm, camera, motion, ideal, setup, seed, video_path)
+    streams = dict(ideal.streams)
+    streams.update({
+        "imu_accel_mps2": imu.accel_mps2, "imu_gyro_radps": imu.gyro_radps, "imu_mag_ut": imu.mag_ut,
+        "imu_valid": imu.valid, "imu_gyro_bias_radps": imu.gyro_bias_radps,
+        "imu_orientation": imu.orientation, "imu_free_accel_mps2": imu.free_accel_mps2,
+        "fault_active": active_imu,
+    })
+    streams.update(camera_streams)
+    meta = dict(ideal.meta)
+    meta["seeds"] = dict(meta.get("seeds", {}), sensors=int(seed))
+    meta["configuration"] = dict(
+        meta["configuration"], imu_model=profile(setup.imu).name, imu_mode=setup.imu_mode,
+        use_magnetometer=setup.use_magnetometer, detector=detector_profile(setup.detector).name,
+        visibility=setup.visibility, scene=scene.name)
+    meta["camera"] = camera.describe()
+    meta["imu_global_to_world"] = imu.global_to_world.tolist()
+    meta["imu_misalignment"] = imu.misalignment.tolist()
+    meta["calibration_imu_global_to_camera"] = _calibration(camera, imu).tolist()
+    meta["faults"] = [{"kind": f.kind, "start_s": f.start_s, "event": list(f.event) if f.event else None,
+                       "duration_s": f.duration_s, "params": {k: (list(v) if isinstance(v, (list, tuple, np.ndarray))
+                                                                  else v) for k, v in f.params.items()}}
+                      for f in setup.faults]
+    meta["phases"] = list(PHASES)
+    return Recording(streams=streams, meta=meta)
+
+
+def _calibration(camera: PinholeCamera, imu) -> np.ndarray:
+    """The rotation an estimator is given from the IMU global frame to the camera frame: the true
+    one (world -> camera after the heading reset) with the calibration error applied. 3x3."""
+    from sim.frames import quat_to_matrix
+
+    true = camera.rotation_cam_to_world.T @ quat_to_matrix(imu.global_to_world)
+    return true @ quat_to_matrix(imu.calibration_error)
+
+
+def _camera(sm: SceneModel, camera: PinholeCamera, motion: Motion, ideal: Recording, setup: SensorSetup,
+            seed: int, video_path: str | None) -> dict:
+    t_imu = ideal["time_s"]
+    duration = float(t_imu[-1])
+    exposure = np.arange(0.0, duration + 1e-9, 1.0 / camera.fps)
+    frame_of = np.clip(np.rint(exposure * motion.fps).astype(int), 0, len(t_imu) - 1)
+    exposure = t_imu[frame_of]  # snapped to the simulation clock
+    F = len(exposure)
+    active = activity(setup.faults, exposure, t_imu, ideal["gt_root_pos_m"])
+    rng = np.random.default_rng(seed + 7919)
+    valid = np.ones(F, bool)
+    forced_loss = np.zeros(F, bool)
+    light_scale = np.ones(F)
+    panel_shift = {}
+    for k, fault in enumerate(setup.faults):
+        on = active[:, k]
+        if fault.kind == "camera_off":
+            valid &= ~on
+        elif fault.kind == "frame_drops":
+            valid &= ~(on & (rng.random(F) < fault.params["probability"]))
+        elif fault.kind == "detection_loss":
+            forced_loss |= on
+        elif fault.kind == "light":
+            start = exposure[np.argmax(on)] if on.any() else np.inf
+            fade = max(fault.params.get("fade_s", 0.5), 1e-3)
+            u = np.clip((exposure - start) / fade, 0, 1) * on
+            light_scale = np.minimum(light_scale, 1 - u * (1 - fault.params["level"]))
+        elif fault.kind == "occluder":
+            panel_shift[fault.params["panel"]] = on
+    h = sm.humanoid
+    qpos = qpos_from_pose(h, motion.root_pos_m, motion.local_quats[:, 0], motion.local_quats)
+    data = mujoco.MjData(sm.model)
+    ray = RayVisibility(sm, camera) if setup.visibility == "ray" else None
+    renderer = RenderVisibility(sm, camera) if (setup.visibility == "render" or video_path) else None
+    panels = [o for o in sm.scene.occluders if isinstance(o, MovingPanel)]
+    status = np.full((F, NUM_LANDMARKS), OUT_OF_VIEW, np.int8)
+    true_px = np.zeros((F, NUM_LANDMARKS, 2))
+    bright = np.zeros(F)
+    frames_rgb = []
+    for i in range(F):
+        t = exposure[i]
+        sm.pose(data, qpos[frame_of[i]], t)
+        for p_idx, panel in enumerate(panels):  # a panel whose fault is off stays at its start
+            if p_idx in panel_shift:
+                data.mocap_pos[sm.panel_mocap_ids[p_idx]] = panel.end_m if panel_shift[p_idx][i] else panel.start_m
+        for lid, diffuse in zip(sm.light_ids, sm.light_diffuse):
+            sm.model.light_diffuse[lid] = sm.model.light_diffuse[lid] * light_scale[i]
+        mujoco.mj_kinematics(sm.model, data)
+        lm = data.site_xpos[h.landmark_site_ids].copy()
+        uv, _ = camera.project(lm)
+        true_px[i] = uv
+        if renderer is not None:
+            rgb = renderer.rgb(data)
+            seen = status[i] = renderer.status(data, lm) if ray is None else ray.status(data, lm)
+            inside = seen != OUT_OF_VIEW
+            bright[i] = brightness(rgb, uv[inside] if inside.any() else None)
+            if video_path:
+                frames_rgb.append(rgb)
+        else:
+            status[i] = ray.status(data, lm)
+            bright[i] = 0.6 * float(sm.scene.light_level(np.array(t))) * light_scale[i]
+    if renderer is not None:
+        renderer.close()
+    facing_away = _facing_away(camera, ideal, frame_of)
+    det = detect(true_px, status, facing_away, bright, camera.fps, (camera.width, camera.height),
+                 setup.detector, seed=seed + 104729, forced_loss=forced_loss | ~valid)
+    phase = _phases(status, bright)
+    keypoints = np.where(valid[:, None, None], det.keypoints_px, 0.0)
+    conf = np.where(valid[:, None], det.confidence, 0.0)
+    if video_path:
+        from sim.overlay import write_overlay_video
+
+        write_overlay_video(video_path, frames_rgb, keypoints, conf, phase, valid, camera.fps)
+    return {
+        "cam_time_s": exposure, "cam_delivered_s": exposure + camera.latency_s, "cam_frame_valid": valid,
+        "cam_keypoints_px": keypoints, "cam_confidence": conf, "cam_detected": det.detected & valid,
+        "cam_true_px": true_px, "cam_landmark_status": status, "cam_phase": phase, "cam_brightness": bright,
+    }
+
+
+def _facing_away(camera: PinholeCamera, ideal: Recording, frame_of: np.ndarray) -> np.ndarray:
+    fwd = quat_rotate(ideal["gt_root_quat"][frame_of], np.array([1.0, 0.0, 0.0]))
+    to_cam = np.asarray(camera.position_m) - ideal["gt_root_pos_m"][frame_of]
+    return np.sum(fwd[:, :2] * to_cam[:, :2], axis=1) < 0
+
+
+def _phases(status: np.ndarray, bright: np.ndarray) -> np.ndarray:
+    in_view = status != OUT_OF_VIEW
+    seen = (status == VISIBLE).sum(axis=1) / np.maximum(in_view.sum(axis=1), 1)
+    phase = np.where(seen >= 0.9, 0, np.where(seen >= 0.3, 1, 2))
+    phase = np.where(in_view.sum(axis=1) == 0, 3, phase)
+    phase = np.where((bright < DARK_BELOW) & (phase != 3), 4, phase)
+    return phase.astype(np.int8)
+
