@@ -7,6 +7,7 @@ intrinsics mapped onto MuJoCo's camera attributes so rendered pixels and project
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import cv2
 import numpy as np
@@ -65,7 +66,7 @@ class PinholeCamera:
         if np.linalg.norm(np.cross(view / np.linalg.norm(view), WORLD_UP)) < 1e-3:
             raise ConfigError(f"{where}: looking straight up or down is not supported (roll undefined)")
 
-    @property
+    @cached_property
     def K(self) -> np.ndarray:
         if self.fx is not None:
             fx, fy, cx, cy = self.fx, self.fy, self.cx, self.cy
@@ -74,7 +75,7 @@ class PinholeCamera:
             cx, cy = (self.width - 1) / 2, (self.height - 1) / 2
         return np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
 
-    @property
+    @cached_property
     def rotation_cam_to_world(self) -> np.ndarray:
         """Columns: the camera's x (right), y (down), z (forward) axes in the world."""
         z = np.asarray(self.look_at_m, float) - np.asarray(self.position_m, float)
@@ -82,6 +83,14 @@ class PinholeCamera:
         x = np.cross(z, WORLD_UP)
         x /= np.linalg.norm(x)
         return np.stack([x, np.cross(z, x), z], axis=1)
+
+    @cached_property
+    def _extrinsics(self):
+        """OpenCV's world-to-camera rotation vector and translation, and the distortion array."""
+        R = self.rotation_cam_to_world.T
+        rvec, _ = cv2.Rodrigues(R)
+        tvec = -R @ np.asarray(self.position_m, float)
+        return rvec, tvec, (np.asarray(self.distortion, float) if self.distortion else None)
 
     def world_to_camera(self, points_w: np.ndarray) -> np.ndarray:
         """(..., 3) world points in the camera frame."""
@@ -91,10 +100,7 @@ class PinholeCamera:
         """Pixels (..., 2) and depth along the optical axis (...,) of world points."""
         pts = np.asarray(points_w, float)
         flat = pts.reshape(-1, 3)
-        R = self.rotation_cam_to_world.T
-        rvec, _ = cv2.Rodrigues(R)
-        tvec = -R @ np.asarray(self.position_m, float)
-        dist = np.asarray(self.distortion, float) if self.distortion else None
+        rvec, tvec, dist = self._extrinsics
         uv, _ = cv2.projectPoints(flat.reshape(-1, 1, 3), rvec, tvec, self.K, dist)
         depth = self.world_to_camera(flat)[:, 2]
         return uv.reshape(*pts.shape[:-1], 2), depth.reshape(pts.shape[:-1])

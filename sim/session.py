@@ -32,6 +32,7 @@ from sim.visibility import OCCLUDED, OUT_OF_VIEW, VISIBLE, RayVisibility, Render
 
 PHASES = ("visible", "partly_occluded", "hidden", "out_of_view", "dark")
 DARK_BELOW = 0.08  # scene brightness under which a frame counts as dark
+LIT_BRIGHTNESS = 0.35  # typical measured brightness of the person under full light
 
 
 @dataclass(frozen=True)
@@ -193,16 +194,15 @@ def _camera(sm: SceneModel, camera: PinholeCamera, motion: Motion, ideal: Record
         lm = data.site_xpos[h.landmark_site_ids].copy()
         uv, _ = camera.project(lm)
         true_px[i] = uv
-        if renderer is not None:
-            rgb = renderer.rgb(data)
-            seen = status[i] = renderer.status(data, lm) if ray is None else ray.status(data, lm)
-            inside = seen != OUT_OF_VIEW
+        status[i] = ray.status(data, lm) if ray is not None else renderer.status(data, lm)
+        rgb = renderer.rgb(data) if renderer is not None else None
+        if setup.visibility == "render":  # brightness measured from the rendered frame
+            inside = status[i] != OUT_OF_VIEW
             bright[i] = brightness(rgb, uv[inside] if inside.any() else None)
-            if video_path:
-                frames_rgb.append(rgb)
-        else:
-            status[i] = ray.status(data, lm)
-            bright[i] = 0.6 * float(sm.scene.light_level(np.array(t))) * light_scale[i]
+        else:  # the scene's light level, on the same 0..1 scale as a lit rendered person
+            bright[i] = LIT_BRIGHTNESS * float(sm.scene.light_level(np.array(t))) * light_scale[i]
+        if video_path:
+            frames_rgb.append(rgb)
     if renderer is not None:
         renderer.close()
     facing_away = _facing_away(camera, ideal, frame_of)

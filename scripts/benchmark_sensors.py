@@ -1,0 +1,98 @@
+#!/usr/bin/env python
+"""Speed of the sensor models, on one CPU thread.
+
+    python scripts/benchmark_sensors.py [--seconds 30]
+
+Measures: ray-cast visibility plus the detector model (camera frames/s, target >= 2,000); rendered
+(segmentation) visibility at 320x240 (frames/s, target >= 30), and RGB rendering for comparison;
+the filter-mode IMU error model for 6 sensors at 60 Hz (times real time, target >= 10).
+"""
+
+from __future__ import annotations
+
+import os
+
+for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ[var] = "1"
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+
+from sim.camera import PinholeCamera  # noqa: E402
+from sim.detector import detect  # noqa: E402
+from sim.humanoid import qpos_from_pose  # noqa: E402
+from sim.imu_errors import apply_imu_errors  # noqa: E402
+from sim.procedural.library import make_clip  # noqa: E402
+from sim.replay import replay  # noqa: E402
+from sim.scene import Box, Scene, build_scene  # noqa: E402
+from sim.visibility import RayVisibility, RenderVisibility  # noqa: E402
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--seconds", type=float, default=30.0)
+    args = parser.parse_args()
+    results = {}
+    motion = make_clip("walk", seed=0, duration_s=args.seconds, fps=30.0)
+    camera = PinholeCamera(width=320, height=240, fov_deg=70, position_m=(3.0, 4.0, 1.4), look_at_m=(3.0, 0.0, 0.9))
+    sm = build_scene(Scene(occluders=(Box(center_m=(3.0, 1.5, 0.5), size_m=(1.0, 0.3, 1.0)),), cameras=(camera,)))
+    h = sm.humanoid
+    data = mujoco.MjData(sm.model)
+    qpos = qpos_from_pose(h, motion.root_pos_m, motion.local_quats[:, 0], motion.local_quats)
+    F = motion.num_frames
+
+    ray = RayVisibility(sm, camera)
+    start = time.perf_counter()
+    status = np.empty((F, 33), np.int8)
+    px = np.empty((F, 33, 2))
+    for k in range(F):
+        data.qpos[:] = qpos[k]
+        mujoco.mj_kinematics(sm.model, data)
+        lm = data.site_xpos[h.landmark_site_ids]
+        status[k] = ray.status(data, lm)
+        px[k] = camera.project(lm)[0]
+    detect(px, status, np.zeros(F, bool), np.full(F, 0.35), camera.fps, (camera.width, camera.height),
+           "mediapipe", seed=0)
+    results["ray_visibility_and_detector_frames_per_s"] = round(F / (time.perf_counter() - start))
+
+    ren = RenderVisibility(sm, camera)
+    n = min(F, 300)
+    for k in range(5):  # warm-up
+        sm.pose(data, qpos[k], 0.0)
+        ren.status(data, data.site_xpos[h.landmark_site_ids])
+    start = time.perf_counter()
+    for k in range(n):
+        sm.pose(data, qpos[k], k / motion.fps)
+        ren.status(data, data.site_xpos[h.landmark_site_ids])
+    results["rendered_visibility_320x240_frames_per_s"] = round(n / (time.perf_counter() - start), 1)
+    start = time.perf_counter()
+    for k in range(n):
+        sm.pose(data, qpos[k], k / motion.fps)
+        ren.rgb(data)
+    results["rgb_render_320x240_frames_per_s"] = round(n / (time.perf_counter() - start), 1)
+    ren.close()
+
+    rec = replay(make_clip("walk", seed=0, duration_s=args.seconds, fps=60.0))
+    start = time.perf_counter()
+    apply_imu_errors(rec["imu_accel_ideal_mps2"], rec["imu_gyro_ideal_radps"], rec["imu_quat_ideal"],
+                     rec["gt_imu_pos_m"], 60.0, "xsens", "filter", seed=0)
+    results["imu_filter_mode_6_sensors_60hz_x_real_time"] = round(args.seconds / (time.perf_counter() - start), 1)
+    start = time.perf_counter()
+    apply_imu_errors(rec["imu_accel_ideal_mps2"], rec["imu_gyro_ideal_radps"], rec["imu_quat_ideal"],
+                     rec["gt_imu_pos_m"], 60.0, "xsens", "parametric", seed=0)
+    results["imu_parametric_mode_6_sensors_60hz_x_real_time"] = round(args.seconds / (time.perf_counter() - start))
+    print(json.dumps(results, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
