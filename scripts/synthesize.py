@@ -30,6 +30,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--height", type=float, default=None, help="subject height in metres")
     parser.add_argument("--rig", default=None, help="BVH rig map: a built-in name or a JSON file")
     parser.add_argument("--out", default=None, help="write the recording to this .npz file")
+    parser.add_argument("--sensors", action="store_true",
+                        help="add a camera and realistic sensors (a side-on camera, the profiles below)")
+    parser.add_argument("--imu-profile", default="xsens", help="ideal | xsens | consumer (with --sensors)")
+    parser.add_argument("--detector", default="mediapipe", help="ideal | mediapipe | poor (with --sensors)")
+    parser.add_argument("--visibility", default="ray", help="ray | render (with --sensors)")
+    parser.add_argument("--video", default=None, help="write an overlay .mp4 of the camera view (with --sensors)")
     args = parser.parse_args(argv)
     try:
         from sim.errors import ConfigError
@@ -39,12 +45,22 @@ def main(argv: list[str] | None = None) -> int:
             raise ConfigError(f"--imu-rate {args.imu_rate}: the IMU frame rate must be in [10, 1000] Hz")
         if args.out and not args.out.endswith(".npz"):
             raise ConfigError(f"--out {args.out}: recordings are saved as .npz files")
+        if args.video and not args.video.endswith(".mp4"):
+            raise ConfigError(f"--video {args.video}: the overlay video is written as .mp4")
         from sim.replay import replay
         from sim.skeleton import BodyShape
 
         shape = BodyShape(height_m=args.height) if args.height else None
         motion = motion_from_spec(args.motion, seed=args.seed, fps=args.imu_rate, shape=shape, rig=args.rig)
-        recording = replay(motion, imu_rate_hz=args.imu_rate)
+        if args.sensors or args.video:
+            from sim.session import SensorSetup, default_scene, simulate
+
+            motion = motion.resample(args.imu_rate) if abs(motion.fps - args.imu_rate) > 1e-9 else motion
+            setup = SensorSetup(scene=default_scene(motion), imu=args.imu_profile, detector=args.detector,
+                                visibility=args.visibility)
+            recording = simulate(motion, setup, seed=args.seed, video_path=args.video)
+        else:
+            recording = replay(motion, imu_rate_hz=args.imu_rate)
         summary = recording.summary()
         if args.out:
             summary["saved_to"] = str(recording.save(args.out))

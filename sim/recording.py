@@ -169,4 +169,19 @@ class Recording:
             "foot_contact_fraction": [round(float(x), 3) for x in self.streams["gt_foot_contact"].mean(0)],
             "free_accel_rms_mps2": {name: round(float(np.sqrt(np.mean(acc[:, i] ** 2))), 3)
                                     for i, name in enumerate(self.meta.get("imu_names", []))},
+        } | self._camera_summary()
+
+    def _camera_summary(self) -> dict:
+        if "cam_time_s" not in self.streams:
+            return {}
+        phases = self.meta.get("phases", [])
+        counts = np.bincount(self.streams["cam_phase"], minlength=len(phases))
+        return {
+            "camera_frames": int(self.streams["cam_time_s"].shape[0]),
+            "camera_rate_hz": self.meta.get("camera", {}).get("fps"),
+            "frames_detected_fraction": round(float(self.streams["cam_detected"].mean()), 3),
+            "mean_confidence_when_detected": round(float(
+                self.streams["cam_confidence"][self.streams["cam_detected"]].mean()), 3)
+            if self.streams["cam_detected"].any() else 0.0,
+            "phase_fraction": {name: round(float(c) / max(counts.sum(), 1), 3) for name, c in zip(phases, counts)},
         }

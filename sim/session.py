@@ -46,6 +46,18 @@ class SensorSetup:
     faults: tuple[Fault, ...] = ()
 
 
+def default_scene(motion: Motion, distance_m: float = 5.0) -> Scene:
+    """A side-on camera looking at the middle of the motion's path, from `distance_m` away."""
+    path = motion.root_pos_m[:, :2]
+    middle = 0.5 * (path.min(axis=0) + path.max(axis=0))
+    spread = path.max(axis=0) - path.min(axis=0)
+    side = np.array([0.0, 1.0]) if spread[0] >= spread[1] else np.array([1.0, 0.0])
+    eye = middle + side * (distance_m + 0.5 * float(spread @ side))
+    camera = PinholeCamera(width=640, height=480, fov_deg=70.0, position_m=(float(eye[0]), float(eye[1]), 1.3),
+                           look_at_m=(float(middle[0]), float(middle[1]), 0.9))
+    return Scene(cameras=(camera,), name="side_view")
+
+
 def _check(setup: SensorSetup, motion: Motion) -> None:
     """Everything that can be checked before anything is simulated."""
     profile(setup.imu)

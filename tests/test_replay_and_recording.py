@@ -151,5 +151,7 @@ def test_recording_doc_lists_every_stream():
     from pathlib import Path
 
     doc = (Path(__file__).resolve().parents[1] / "docs" / "RECORDING.md").read_text()
-    missing = [name for name in SCHEMA if f"| {name} |" not in doc]
+    from sim.recording import OPTIONAL_SCHEMA
+
+    missing = [name for name in list(SCHEMA) + list(OPTIONAL_SCHEMA) if f"| {name} |" not in doc]
     assert not missing, f"docs/RECORDING.md lacks {missing}"
