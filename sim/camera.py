@@ -96,11 +96,13 @@ class PinholeCamera:
         """(..., 3) world points in the camera frame."""
         return (np.asarray(points_w, float) - np.asarray(self.position_m)) @ self.rotation_cam_to_world
 
-    def project(self, points_w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Pixels (..., 2) and depth along the optical axis (...,) of world points."""
+    def project(self, points_w: np.ndarray, distort: bool = True) -> tuple[np.ndarray, np.ndarray]:
+        """Pixels (..., 2) and depth along the optical axis (...,) of world points. With
+        distort=False the ideal pinhole, as MuJoCo renders (the renderer has no lens model)."""
         pts = np.asarray(points_w, float)
         flat = pts.reshape(-1, 3)
         rvec, tvec, dist = self._extrinsics
+        dist = dist if distort else None
         uv, _ = cv2.projectPoints(flat.reshape(-1, 1, 3), rvec, tvec, self.K, dist)
         depth = self.world_to_camera(flat)[:, 2]
         return uv.reshape(*pts.shape[:-1], 2), depth.reshape(pts.shape[:-1])

@@ -85,7 +85,7 @@ class RenderVisibility:
 
     def status(self, data: mujoco.MjData, landmarks_w: np.ndarray, seg: np.ndarray | None = None) -> np.ndarray:
         seg = self.segmentation(data) if seg is None else seg
-        uv, depth = self.camera.project(landmarks_w)
+        uv, depth = self.camera.project(landmarks_w, distort=False)  # the rendered image has no lens model
         inside = self.camera.in_image(uv, depth)
         px = np.clip(np.rint(uv).astype(int), 0, [self.camera.width - 1, self.camera.height - 1])
         obj = seg[px[:, 1], px[:, 0], 0]

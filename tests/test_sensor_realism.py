@@ -218,3 +218,19 @@ def test_bad_setups_fail_before_simulating(setup, match, monkeypatch):
     monkeypatch.setattr(session, "build_scene", boom)
     with pytest.raises(ConfigError, match=match):
         simulate(make_clip("idle", seed=0, duration_s=2.0), SensorSetup(**setup))
+
+
+def test_light_detection_and_frame_drop_faults(walk):
+    faults = (Fault("light", start_s=1.0, duration_s=1.5, params={"level": 0.0, "fade_s": 0.3}),
+              Fault("detection_loss", start_s=3.0, duration_s=0.5),
+              Fault("frame_drops", start_s=4.0, duration_s=1.5, params={"probability": 0.5}))
+    rec = simulate(walk, SensorSetup(scene=Scene(cameras=(SIDE_CAMERA,)), faults=faults), seed=2)
+    t = rec["cam_time_s"]
+    dark = (t > 1.4) & (t < 2.5)
+    assert (rec["cam_phase"][dark] == 4).all() and not rec["cam_detected"][dark].any()
+    assert not rec["cam_detected"][(t >= 3.0) & (t < 3.5)].any()
+    drops = ~rec["cam_frame_valid"][(t >= 4.0) & (t < 5.5)]
+    assert 0.25 < drops.mean() < 0.75
+    assert rec["cam_frame_valid"][t < 4.0].all()
+    before = rec["cam_brightness"][t < 0.9].mean()
+    assert before > 0.2 and rec["cam_brightness"][dark].max() < 0.05
