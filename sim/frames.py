@@ -26,6 +26,9 @@ SMPL_TO_WORLD = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
 
 IDENTITY_QUAT = np.array([1.0, 0.0, 0.0, 0.0])
 
+# Earth-like magnetic field in the world frame, microtesla: +X is magnetic north, 65 deg inclination.
+MAGNETIC_FIELD_UT = np.array([20.3, 0.0, -43.6])
+
 
 def rot(quat_wxyz: np.ndarray) -> Rotation:
     """Rotation object from (..., 4) quaternions in (w, x, y, z) order."""

@@ -15,11 +15,10 @@ import numpy as np
 from dm_control import mjcf
 
 from sim import anatomy
+from sim.frames import MAGNETIC_FIELD_UT
 from sim.skeleton import JOINT_LIMITS, JOINT_NAMES, NUM_JOINTS, PARENTS, Skeleton
 
 MODEL_NAME = "subject"
-# Earth-like magnetic field in the world frame, microtesla: +X is magnetic north, 65 deg inclination.
-MAGNETIC_FIELD_UT = np.array([20.3, 0.0, -43.6])
 SENSOR_KINDS = ("accelerometer", "gyro", "framequat", "magnetometer")
 SENSOR_DIM = {"accelerometer": 3, "gyro": 3, "framequat": 4, "magnetometer": 3}
 

@@ -26,7 +26,8 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from sim.errors import ConfigError
-from sim.frames import GRAVITY_VECTOR_MPS2, cross3, quat, quat_conjugate, quat_multiply, quat_rotate, yaw_quat
+from sim.frames import (GRAVITY_VECTOR_MPS2, MAGNETIC_FIELD_UT, cross3, quat, quat_conjugate, quat_multiply,
+                        quat_rotate, yaw_quat)
 
 DEG = np.pi / 180.0
 
@@ -189,7 +190,6 @@ def complementary_filter(gyro: np.ndarray, accel: np.ndarray, mag: np.ndarray | 
     out = np.empty((T, S, 4))
     out[0] = q
     up = np.array([0.0, 0.0, 1.0])
-    north = np.array([1.0, 0.0, 0.0])
     for k in range(1, T):
         omega = gyro[k].copy()
         # gravity: the accelerometer's "up" (specific force) against the estimate's up, in the sensor frame
@@ -222,7 +222,7 @@ def complementary_filter(gyro: np.ndarray, accel: np.ndarray, mag: np.ndarray | 
 def apply_imu_errors(ideal_accel: np.ndarray, ideal_gyro: np.ndarray, ideal_quat: np.ndarray,
                      sensor_pos_m: np.ndarray, fps: float, imu: str | ImuProfile = "xsens",
                      mode: str = "filter", seed: int = 0, use_magnetometer: bool = True,
-                     magnetic_field_ut: np.ndarray = np.array([20.3, 0.0, -43.6]),
+                     magnetic_field_ut: np.ndarray = MAGNETIC_FIELD_UT,
                      zones: tuple[MagneticZone, ...] = (), zone_active: np.ndarray | None = None,
                      gyro_bias_steps: np.ndarray | None = None, dropout: np.ndarray | None = None
                      ) -> ImuOutput:

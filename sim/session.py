@@ -28,7 +28,7 @@ from sim.recording import Recording
 from sim.replay import Replayer
 from sim.scene import Box, MovingPanel, Scene, SceneModel, build_scene
 from sim.skeleton import Skeleton
-from sim.visibility import OCCLUDED, OUT_OF_VIEW, VISIBLE, RayVisibility, RenderVisibility, brightness
+from sim.visibility import OUT_OF_VIEW, VISIBLE, RayVisibility, RenderVisibility, brightness
 
 PHASES = ("visible", "partly_occluded", "hidden", "out_of_view", "dark")
 DARK_BELOW = 0.08  # scene brightness under which a frame counts as dark
@@ -78,8 +78,7 @@ def _check(setup: SensorSetup, motion: Motion) -> None:
             local = np.abs(pos - np.asarray(o.center_m))  # yaw ignored: a conservative inside test
             if np.all(local <= np.asarray(o.size_m) / 2 + 0.05):
                 raise ConfigError(f"camera '{cam.name}' at {cam.position_m} is inside occluder '{o.name}'")
-    body = motion.root_pos_m + np.array([0.0, 0.0, 0.0])
-    uv, depth = cam.project(body)
+    uv, depth = cam.project(motion.root_pos_m)
     if not cam.in_image(uv, depth).any():
         raise ConfigError(f"camera '{cam.name}' never sees the person: the pelvis is outside its view "
                           f"for the whole clip (position {cam.position_m}, looking at {cam.look_at_m})")
@@ -200,7 +199,7 @@ def _camera(sm: SceneModel, camera: PinholeCamera, motion: Motion, ideal: Record
         for p_idx, panel in enumerate(panels):  # a panel whose fault is off stays at its start
             if p_idx in panel_shift:
                 data.mocap_pos[sm.panel_mocap_ids[p_idx]] = panel.end_m if panel_shift[p_idx][i] else panel.start_m
-        for lid, diffuse in zip(sm.light_ids, sm.light_diffuse):
+        for lid in sm.light_ids:  # a light fault dims what the schedule set
             sm.model.light_diffuse[lid] = sm.model.light_diffuse[lid] * light_scale[i]
         mujoco.mj_kinematics(sm.model, data)
         lm = data.site_xpos[h.landmark_site_ids].copy()
