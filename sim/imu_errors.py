@@ -102,7 +102,7 @@ PROFILES: dict[str, ImuProfile] = {
         misalignment_deg=5.0, time_offset_s=0.002, drop_probability=0.001,
         heading_walk_deg_rts=0.15, tilt_noise_deg=0.5, calibration_error_deg=1.0),
     "consumer": ImuProfile(
-        "consumer", gyro_noise_dps_rthz=0.015 * 10, accel_noise_mps2_rthz=0.0015 * 10,
+        "consumer", gyro_noise_dps_rthz=0.03, accel_noise_mps2_rthz=0.003,
         mag_noise_ut_rthz=0.3, gyro_bias_dps=0.3, gyro_bias_instability_dph=30.0, gyro_bias_tau_s=60.0,
         gyro_bias_walk_dps_rts=0.003, accel_bias_mps2=0.05, accel_bias_walk_mps2_rts=0.002,
         scale_factor=0.01, cross_axis=0.01, gyro_range_dps=2000.0, accel_range_mps2=16 * 9.81,

@@ -234,3 +234,23 @@ def test_light_detection_and_frame_drop_faults(walk):
     assert rec["cam_frame_valid"][t < 4.0].all()
     before = rec["cam_brightness"][t < 0.9].mean()
     assert before > 0.2 and rec["cam_brightness"][dark].max() < 0.05
+
+
+def test_magnetic_disturbance_fault_switches_the_zone_on_and_off(walk):
+    from sim.frames import quat_conjugate, quat_multiply
+    from sim.imu_errors import heading_error_deg
+
+    zone = MagneticZone(center_m=(3.0, 0.0, 0.5), radius_m=1.2, strength_ut=25.0)
+    scene = Scene(magnetic_zones=(zone,), cameras=(SIDE_CAMERA,))
+
+    def pelvis_heading_error(faults):
+        rec = simulate(walk, SensorSetup(scene=scene, faults=faults), seed=5)
+        g2w = np.array(rec.meta["imu_global_to_world"])
+        mis = np.array(rec.meta["imu_misalignment"])
+        truth = quat_multiply(quat_conjugate(g2w)[None, None], quat_multiply(rec["imu_quat_ideal"], mis[None]))
+        return np.abs(heading_error_deg(rec["imu_orientation"], truth))[:, 5]
+
+    off = pelvis_heading_error((Fault("magnetic", start_s=100.0, params={"zone": 0}),))  # never on
+    on = pelvis_heading_error((Fault("magnetic", start_s=0.0, params={"zone": 0}),))
+    assert off.max() < 3.0
+    assert on.max() > 8.0
