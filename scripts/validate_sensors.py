@@ -17,19 +17,17 @@ from pathlib import Path
 os.environ.setdefault("MUJOCO_GL", "egl")
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 from scipy.signal import welch  # noqa: E402
 
 from sim.camera import PinholeCamera  # noqa: E402
 from sim.frames import quat_conjugate, quat_multiply  # noqa: E402
-from sim.humanoid import qpos_from_pose  # noqa: E402
 from sim.imu_errors import (PROFILES, MagneticZone, apply_imu_errors, expected_heading_drift_deg,  # noqa: E402
                             heading_error_deg)
 from sim.procedural.library import make_clip  # noqa: E402
 from sim.replay import replay  # noqa: E402
 from sim.scene import Box, Pillar, Scene, build_scene  # noqa: E402
-from sim.visibility import RayVisibility, RenderVisibility  # noqa: E402
+from sim.visibility import both_methods  # noqa: E402
 
 
 def agreement() -> dict:
@@ -37,16 +35,7 @@ def agreement() -> dict:
     camera = PinholeCamera(width=320, height=240, fov_deg=55, position_m=(2.5, 4.0, 1.4), look_at_m=(2.5, 0.0, 0.9))
     sm = build_scene(Scene(occluders=(Box(center_m=(2.5, 1.5, 0.5), size_m=(0.9, 0.3, 1.0)),
                                       Pillar(center_xy=(1.2, 1.0), radius_m=0.15)), cameras=(camera,)))
-    h, data = sm.humanoid, mujoco.MjData(sm.model)
-    qpos = qpos_from_pose(h, walk.root_pos_m, walk.local_quats[:, 0], walk.local_quats)
-    ray, ren = RayVisibility(sm, camera), RenderVisibility(sm, camera)
-    a, b = [], []
-    for k in range(0, walk.num_frames, 2):
-        sm.pose(data, qpos[k], k / walk.fps)
-        lm = data.site_xpos[h.landmark_site_ids].copy()
-        a.append(ray.status(data, lm))
-        b.append(ren.status(data, lm))
-    a, b = np.array(a), np.array(b)
+    a, b = both_methods(sm, camera, walk, every=2)
     return {"landmark_frames": int(a.size), "agreement": round(float((a == b).mean()), 4),
             "fraction_seen_occluded_out_of_view": [round(float((b == s).mean()), 3) for s in (0, 1, 2)]}
 

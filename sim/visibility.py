@@ -110,3 +110,23 @@ def brightness(rgb: np.ndarray, uv: np.ndarray | None = None) -> float:
             img = rgb[lo[1]:hi[1], lo[0]:hi[0]]
     lum = 0.299 * img[..., 0] + 0.587 * img[..., 1] + 0.114 * img[..., 2]
     return float(lum.mean() / 255.0)
+
+
+def both_methods(scene_model: SceneModel, camera: PinholeCamera, motion, every: int = 1
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """Landmark status by ray casting and by rendering over a motion (every n-th frame), for
+    comparing the two: returns (ray (N, 33), render (N, 33))."""
+    from sim.humanoid import qpos_from_pose
+
+    h = scene_model.humanoid
+    data = mujoco.MjData(scene_model.model)
+    qpos = qpos_from_pose(h, motion.root_pos_m, motion.local_quats[:, 0], motion.local_quats)
+    ray, ren = RayVisibility(scene_model, camera), RenderVisibility(scene_model, camera)
+    a, b = [], []
+    for k in range(0, motion.num_frames, every):
+        scene_model.pose(data, qpos[k], k / motion.fps)
+        lm = data.site_xpos[h.landmark_site_ids].copy()
+        a.append(ray.status(data, lm))
+        b.append(ren.status(data, lm))
+    ren.close()
+    return np.array(a), np.array(b)

@@ -10,13 +10,12 @@ from sim.camera import PinholeCamera
 from sim.detector import DETECTOR_PROFILES, detect
 from sim.errors import ConfigError
 from sim.faults import Fault
-from sim.humanoid import qpos_from_pose
 from sim.imu_errors import MagneticZone
 from sim.procedural.library import make_clip
 from sim.recording import Recording
 from sim.scene import Box, Light, MovingPanel, Pillar, Scene, Wall, build_scene
 from sim.session import SensorSetup, simulate
-from sim.visibility import OCCLUDED, OUT_OF_VIEW, VISIBLE, RayVisibility, RenderVisibility
+from sim.visibility import OCCLUDED, OUT_OF_VIEW, VISIBLE, RenderVisibility, both_methods
 
 SIDE_CAMERA = PinholeCamera(width=320, height=240, fov_deg=75, position_m=(2.5, 4.0, 1.4),
                             look_at_m=(2.5, 0.0, 0.9))
@@ -32,18 +31,7 @@ def test_render_and_ray_visibility_agree_on_an_occlusion_scene(walk):
     scene = Scene(occluders=(Box(center_m=(2.5, 1.5, 0.5), size_m=(0.9, 0.3, 1.0)),
                              Pillar(center_xy=(1.2, 1.0), radius_m=0.15)),
                   cameras=(camera,))
-    sm = build_scene(scene)
-    h = sm.humanoid
-    data = mujoco.MjData(sm.model)
-    qpos = qpos_from_pose(h, walk.root_pos_m, walk.local_quats[:, 0], walk.local_quats)
-    ray, ren = RayVisibility(sm, camera), RenderVisibility(sm, camera)
-    a, b = [], []
-    for k in range(0, walk.num_frames, 2):
-        sm.pose(data, qpos[k], k / walk.fps)
-        lm = data.site_xpos[h.landmark_site_ids].copy()
-        a.append(ray.status(data, lm))
-        b.append(ren.status(data, lm))
-    a, b = np.array(a), np.array(b)
+    a, b = both_methods(build_scene(scene), camera, walk, every=2)
     assert (a == b).mean() >= 0.95, (a == b).mean()
     for status in (VISIBLE, OCCLUDED, OUT_OF_VIEW):  # the scene exercises every case
         assert (b == status).mean() > 0.05
