@@ -53,11 +53,10 @@ def main(argv: list[str] | None = None) -> int:
         shape = BodyShape(height_m=args.height) if args.height else None
         motion = motion_from_spec(args.motion, seed=args.seed, fps=args.imu_rate, shape=shape, rig=args.rig)
         if args.sensors or args.video:
-            from sim.session import SensorSetup, default_scene, simulate
+            from sim.session import SensorSetup, simulate
 
             motion = motion.resample(args.imu_rate) if abs(motion.fps - args.imu_rate) > 1e-9 else motion
-            setup = SensorSetup(scene=default_scene(motion), imu=args.imu_profile, detector=args.detector,
-                                visibility=args.visibility)
+            setup = SensorSetup(imu=args.imu_profile, detector=args.detector, visibility=args.visibility)
             recording = simulate(motion, setup, seed=args.seed, video_path=args.video)
         else:
             recording = replay(motion, imu_rate_hz=args.imu_rate)

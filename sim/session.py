@@ -6,11 +6,15 @@ the sensors' errors and a fault schedule applied. Produces one Recording.
 
 Data flows one way: motion -> kinematic replay (ideal signals, ground truth) -> IMU error model
 -> camera frames (visibility by ray casting or rendering) -> detector model -> Recording.
+
+The camera runs on its own clock; each exposure is taken at the nearest simulation (IMU) frame and
+recorded with that frame's time, so a camera rate that divides the IMU rate (30 Hz with 60 Hz) gives
+evenly spaced frames.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import mujoco
 import numpy as np
@@ -37,7 +41,7 @@ LIT_BRIGHTNESS = 0.35  # typical measured brightness of the person under full li
 
 @dataclass(frozen=True)
 class SensorSetup:
-    scene: Scene = Scene()
+    scene: Scene | None = None  # None: `default_scene` of the motion (a side-on camera)
     imu: str | ImuProfile = "xsens"
     imu_mode: str = "filter"  # or "parametric"
     use_magnetometer: bool = True
@@ -86,6 +90,8 @@ def _check(setup: SensorSetup, motion: Motion) -> None:
 
 def simulate(motion: Motion, setup: SensorSetup = SensorSetup(), seed: int = 0,
              video_path: str | None = None) -> Recording:
+    if setup.scene is None:
+        setup = replace(setup, scene=default_scene(motion))
     _check(setup, motion)
     scene = setup.scene
     camera = scene.cameras[0]

@@ -242,3 +242,10 @@ def test_magnetic_disturbance_fault_switches_the_zone_on_and_off(walk):
     on = pelvis_heading_error((Fault("magnetic", start_s=0.0, params={"zone": 0}),))
     assert off.max() < 3.0
     assert on.max() > 8.0
+
+
+def test_default_setup_films_the_person_from_the_side():
+    rec = simulate(make_clip("walk_curve", seed=0, duration_s=6.0))
+    assert rec["cam_detected"].mean() > 0.9
+    assert (rec["cam_phase"] != 3).all()
+    assert rec.meta["configuration"]["scene"] == "side_view"
