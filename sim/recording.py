@@ -125,6 +125,9 @@ class Recording:
             with os.fdopen(fd, "wb") as fh:
                 np.savez(fh, **self.streams, **{_META_KEY: np.frombuffer(
                     json.dumps(meta, sort_keys=True).encode(), dtype=np.uint8)})
+            umask = os.umask(0)
+            os.umask(umask)
+            os.chmod(tmp, 0o666 & ~umask)  # mkstemp's 0600 would hide the file from other users
             os.replace(tmp, path)
         except BaseException:
             if os.path.exists(tmp):
