@@ -152,6 +152,33 @@ def clamp_to_ranges(local: np.ndarray) -> tuple[np.ndarray, float]:
     return out, outside / (local.shape[0] * (NUM_JOINTS - 1))
 
 
+def _file_axes(bvh: Bvh, pos_file: np.ndarray, b: dict, up_axis: str) -> tuple[np.ndarray, str]:
+    """Rotation from the file's axes to the project's, and the up axis (detected: the axis along
+    which the head is above the pelvis, over the clip)."""
+    if up_axis == "auto":
+        spine = np.median(pos_file[:, b["head"]] - pos_file[:, b["pelvis"]], axis=0)
+        axis = int(np.argmax(np.abs(spine)))
+        if axis == 0 or spine[axis] < 0:
+            raise MotionFileError(f"{bvh.path}: cannot tell the up axis (the head is not above the "
+                                  "pelvis along Y or Z); pass up_axis='y' or 'z'")
+        up_axis = "yz"[axis - 1]
+    return _up_rotation(up_axis), up_axis
+
+
+def _file_units(bvh: Bvh, pos_file: np.ndarray, b: dict, units: str) -> tuple[str, float, float]:
+    """(units, metres per unit, leg length in file units); units detected from the leg length."""
+    leg_file = float(np.median(
+        np.linalg.norm(pos_file[:, b["l_knee"]] - pos_file[:, b["l_hip"]], axis=-1)
+        + np.linalg.norm(pos_file[:, b["l_ankle"]] - pos_file[:, b["l_knee"]], axis=-1)))
+    if leg_file <= 0:
+        raise MotionFileError(f"{bvh.path}: the leg has zero length; check the rig map")
+    if units == "auto":
+        units = min(UNITS_M, key=lambda u: abs(np.log(leg_file * UNITS_M[u] / TYPICAL_LEG_M)))
+    if units not in UNITS_M:
+        raise ConfigError(f"units={units!r}: use one of {', '.join(UNITS_M)} or 'auto'")
+    return units, UNITS_M[units], leg_file
+
+
 def retarget(bvh: Bvh, rig: dict | str | Path | None = None, shape: BodyShape | None = None,
              units: str = "auto", up_axis: str = "auto") -> Motion:
     rig = detect_rig(bvh) if rig is None else load_rig(rig)
@@ -164,25 +191,8 @@ def retarget(bvh: Bvh, rig: dict | str | Path | None = None, shape: BodyShape | 
                               f"{', '.join(absent)}")
     b = {j: bvh.index(n) for j, n in rig["joints"].items()}
     rot_file, pos_file = bvh.forward_kinematics()
-
-    if up_axis == "auto":
-        spine = np.median(pos_file[:, b["head"]] - pos_file[:, b["pelvis"]], axis=0)
-        axis = int(np.argmax(np.abs(spine)))
-        if axis == 0 or spine[axis] < 0:
-            raise MotionFileError(f"{bvh.path}: cannot tell the up axis (the head is not above the "
-                                  "pelvis along Y or Z); pass up_axis='y' or 'z'")
-        up_axis = "yz"[axis - 1]
-    A = _up_rotation(up_axis)
-    leg_file = float(np.median(
-        np.linalg.norm(pos_file[:, b["l_knee"]] - pos_file[:, b["l_hip"]], axis=-1)
-        + np.linalg.norm(pos_file[:, b["l_ankle"]] - pos_file[:, b["l_knee"]], axis=-1)))
-    if leg_file <= 0:
-        raise MotionFileError(f"{bvh.path}: the leg has zero length; check the rig map")
-    if units == "auto":
-        units = min(UNITS_M, key=lambda u: abs(np.log(leg_file * UNITS_M[u] / TYPICAL_LEG_M)))
-    if units not in UNITS_M:
-        raise ConfigError(f"units={units!r}: use one of {', '.join(UNITS_M)} or 'auto'")
-    scale = UNITS_M[units]
+    A, up_axis = _file_axes(bvh, pos_file, b, up_axis)
+    units, scale, leg_file = _file_units(bvh, pos_file, b, units)
     P = np.einsum("ij,tnj->tni", A, pos_file) * scale  # metres, Z up
     G = np.einsum("ij,tnjk->tnik", A, rot_file)  # bone frames in the project's world
 
@@ -228,6 +238,7 @@ def retarget(bvh: Bvh, rig: dict | str | Path | None = None, shape: BodyShape | 
 
     ends = {i: P[:, i] + scale * np.einsum("ij,tjk,k->ti", A, rot_file[:, i], jt.end_offset)
             for i, jt in enumerate(bvh.joints) if jt.end_offset is not None}
+
     def leaf_direction(name):
         """(live direction (T, 3), rest direction (3,)) of a leaf bone, where the rig shows one:
         the wrist points at the hand joint, the others at their End Site."""
