@@ -297,7 +297,7 @@ def apply_imu_errors(ideal_accel: np.ndarray, ideal_gyro: np.ndarray, ideal_quat
 
     calibration = quat(Rotation.from_rotvec(rng.normal(0, p.calibration_error_deg * DEG, (1, 3))))[0]
     return ImuOutput(accel_out, gyro_out, mag_out, orientation, free_accel, valid, gyro_bias, mis,
-                     global_to_world, calibration)
+                     global_to_world, calibration, extra={"time_offset_s": offsets})
 
 
 def expected_heading_drift_deg(p: ImuProfile, t_s: float) -> float:

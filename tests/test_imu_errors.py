@@ -98,3 +98,35 @@ def test_same_seed_same_errors_and_bad_settings_rejected(static_recording):
         PROFILES["xsens"].with_(gyro_noise_dps_rthz=-1.0)
     with pytest.raises(ConfigError, match="mode"):
         _errors(static_recording, FPS, mode="magic")
+
+
+@pytest.fixture(scope="module")
+def jog_recording():
+    return replay(make_clip("jog", seed=0, duration_s=4.0, fps=FPS))
+
+
+def test_saturation_time_offset_scale_and_misalignment_do_what_they_say(jog_recording):
+    rec = jog_recording
+    bare = PROFILES["ideal"]
+    sat = _errors(rec, FPS, imu=bare.with_(name="sat", accel_range_mps2=20.0), mode="parametric")
+    assert np.abs(sat.accel_mps2).max() == pytest.approx(20.0)
+    assert np.abs(rec["imu_accel_ideal_mps2"]).max() > 25.0
+
+    late = _errors(rec, FPS, imu=bare.with_(name="late", time_offset_s=0.05), mode="parametric", seed=1)
+    offsets = late.extra["time_offset_s"]
+    s = int(np.argmax(np.abs(offsets)))
+    x, y = rec["imu_gyro_ideal_radps"][:, s, 0], late.gyro_radps[:, s, 0]
+    lags = np.arange(-15, 16)
+    score = [np.dot(np.roll(x, k)[20:-20], y[20:-20]) for k in lags]
+    assert abs(offsets[s]) * FPS > 2
+    assert lags[int(np.argmax(score))] == pytest.approx(offsets[s] * FPS, abs=1.0)  # delayed by its offset
+
+    scaled = _errors(rec, FPS, imu=bare.with_(name="scaled", scale_factor=0.05), mode="parametric", seed=2)
+    ideal = rec["imu_gyro_ideal_radps"]
+    ratio = np.sum(scaled.gyro_radps * ideal, axis=0) / np.sum(ideal * ideal, axis=0)  # gain per axis
+    assert 0.01 < np.abs(ratio - 1).max() < 0.2
+
+    tilted = _errors(rec, FPS, imu=bare.with_(name="tilted", misalignment_deg=10.0), mode="parametric", seed=3)
+    d = quat_multiply(quat_conjugate(rec["imu_quat_ideal"][0]), tilted.orientation[0])
+    angle = 2 * np.degrees(np.arccos(np.clip(np.abs(d[:, 0]), 0, 1)))
+    assert angle.max() > 3.0  # the reported frame is the strapped sensor's, not the segment's
