@@ -60,7 +60,7 @@ def main() -> int:
         lm = data.site_xpos[h.landmark_site_ids]
         status[k] = ray.status(data, lm)
         px[k] = camera.project(lm)[0]
-    detect(px, status, np.zeros(F, bool), np.full(F, 0.35), camera.fps, (camera.width, camera.height),
+    detect(px, status, np.zeros(F, bool), np.full(F, 0.29), camera.fps, (camera.width, camera.height),
            "mediapipe", seed=0)
     results["ray_visibility_and_detector_frames_per_s"] = round(F / (time.perf_counter() - start))
 

@@ -75,7 +75,7 @@ class Light:
     """A light; `schedule` is ((t_s, level), ...) with level 0 (off) .. 1 (full), linear between."""
 
     position_m: tuple[float, float, float] = (0.0, 0.0, 4.0)
-    direction: tuple[float, float, float] = (0.0, 0.0, -1.0)
+    direction: tuple[float, float, float] = (0.4, 0.3, -1.0)  # slanted, so vertical faces are lit
     schedule: tuple[tuple[float, float], ...] = ()
     directional: bool = True
     name: str = "light"
@@ -121,6 +121,7 @@ class SceneModel:
     light_ids: np.ndarray
     camera_ids: dict[str, int]
     light_diffuse: np.ndarray  # (L, 3) full-intensity diffuse colour
+    light_ambient: np.ndarray  # (L, 3) full-intensity ambient colour (room light bouncing around)
 
     @property
     def model(self) -> mujoco.MjModel:
@@ -139,8 +140,14 @@ class SceneModel:
         panels = [o for o in self.scene.occluders if isinstance(o, MovingPanel)]
         for panel, mocap in zip(panels, self.panel_mocap_ids):
             data.mocap_pos[mocap] = panel.position_at(np.array(t_s))
-        for light, lid, diffuse in zip(self.scene.lights, self.light_ids, self.light_diffuse):
-            self.model.light_diffuse[lid] = diffuse * float(light.level_at(np.array(t_s)))
+        for k, light in enumerate(self.scene.lights):
+            self.dim_light(k, float(light.level_at(np.array(t_s))))
+
+    def dim_light(self, k: int, level: float) -> None:
+        """Set light k to `level` (0..1) of its full intensity."""
+        lid = self.light_ids[k]
+        self.model.light_diffuse[lid] = self.light_diffuse[k] * level
+        self.model.light_ambient[lid] = self.light_ambient[k] * level
 
 
 def _quat_yaw(deg: float) -> str:
@@ -184,7 +191,7 @@ def build_scene(scene: Scene, skeleton: Skeleton | None = None) -> SceneModel:
     for light in scene.lights:
         wb.add("light", name=light.name, pos=" ".join(map(str, light.position_m)),
                dir=" ".join(map(str, light.direction)), directional=str(light.directional).lower(),
-               castshadow="false", diffuse="0.8 0.8 0.8")
+               castshadow="false", diffuse="0.7 0.7 0.7", ambient="0.3 0.3 0.3")
     for cam in scene.cameras:
         wb.add("camera", name=cam.name, **cam.mjcf_attributes())
     h = build_world(skeleton, arena)
@@ -204,5 +211,6 @@ def build_scene(scene: Scene, skeleton: Skeleton | None = None) -> SceneModel:
         light_ids=light_ids,
         camera_ids={c.name: int(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, c.name)) for c in scene.cameras},
         light_diffuse=m.light_diffuse[light_ids].copy() if len(light_ids) else np.zeros((0, 3)),
+        light_ambient=m.light_ambient[light_ids].copy() if len(light_ids) else np.zeros((0, 3)),
     )
 

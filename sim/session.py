@@ -36,7 +36,7 @@ from sim.visibility import OUT_OF_VIEW, VISIBLE, RayVisibility, RenderVisibility
 
 PHASES = ("visible", "partly_occluded", "hidden", "out_of_view", "dark")
 DARK_BELOW = 0.08  # scene brightness under which a frame counts as dark
-LIT_BRIGHTNESS = 0.35  # typical measured brightness of the person under full light
+LIT_BRIGHTNESS = 0.29  # measured brightness of the person under full default light (render mode)
 
 
 @dataclass(frozen=True)
@@ -205,8 +205,8 @@ def _camera(sm: SceneModel, camera: PinholeCamera, motion: Motion, ideal: Record
         for p_idx, panel in enumerate(panels):  # a panel whose fault is off stays at its start
             if p_idx in panel_shift:
                 data.mocap_pos[sm.panel_mocap_ids[p_idx]] = panel.end_m if panel_shift[p_idx][i] else panel.start_m
-        for lid in sm.light_ids:  # a light fault dims what the schedule set
-            sm.model.light_diffuse[lid] = sm.model.light_diffuse[lid] * light_scale[i]
+        for k, light in enumerate(sm.scene.lights):  # a light fault dims what the schedule set
+            sm.dim_light(k, float(light.level_at(np.array(t))) * light_scale[i])
         mujoco.mj_kinematics(sm.model, data)
         lm = data.site_xpos[h.landmark_site_ids].copy()
         uv, _ = camera.project(lm)
