@@ -41,3 +41,16 @@ def test_bad_input_gives_one_clear_error_and_no_traceback(tmp_path, args, match)
     assert match in result.stderr
     assert "Traceback" not in result.stderr
     assert len(result.stderr.strip().splitlines()) == 1
+
+
+def test_synthesize_with_sensors_and_overlay_video(tmp_path):
+    video = tmp_path / "overlay.mp4"
+    result = _run("--motion", "walk 4 s", "--sensors", "--imu-profile", "consumer", "--detector", "poor",
+                  "--video", str(video), "--out", str(tmp_path / "s.npz"))
+    assert result.returncode == 0, result.stderr
+    summary = json.loads(result.stdout)
+    assert summary["camera_frames"] == 121 and 0 < summary["frames_detected_fraction"] <= 1
+    assert video.stat().st_size > 10_000
+    rec = Recording.load(tmp_path / "s.npz")
+    assert rec.meta["configuration"]["imu_model"] == "consumer"
+    assert rec.meta["configuration"]["detector"] == "poor"
