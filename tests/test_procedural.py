@@ -27,8 +27,8 @@ def _gait_metrics(m):
 
 @pytest.mark.parametrize("name", clip_names())
 def test_every_clip_stays_in_joint_ranges_and_feet_do_not_skate(name):
-    for seed in (0, 1):
-        m = make_clip(name, seed=seed, shape=BodyShape.sample(np.random.default_rng(seed)))
+    for seed in range(4):  # subjects of random size and proportions
+        m = make_clip(name, seed=seed, shape=BodyShape.sample(np.random.default_rng(100 + seed)))
         assert range_violations_deg(m.local_quats, tolerance_deg=0.5) == {}
         g, p = _fk(m)
         skate = foot_skate_m(m.skeleton, g, p, m.fps)

@@ -17,7 +17,8 @@ from sim.frames import GRAVITY_MPS2
 from sim.procedural.body_plan import (BodyPlan, FootTrack, ankle_positions, max_pelvis_height,
                                       pelvis_rotation, ramp, smoothstep)
 from sim.procedural.gait import GaitParams, gait_plan
-from sim.procedural.poses import (blend_plans, seated_plan, standing_plan, standing_stance)
+from sim.procedural.poses import blend_plans, seated_plan, standing_plan, standing_stance
+from sim.skeleton import Skeleton
 
 
 @dataclass(frozen=True)
@@ -47,10 +48,22 @@ def _envelope(t: np.ndarray, fade_s: float = 0.5) -> np.ndarray:
 
 # --- locomotion ------------------------------------------------------------------------------
 
-def _walk_params(rng: np.random.Generator, speed_mps, step_length_m, **kw) -> GaitParams:
-    speed = float(rng.uniform(1.05, 1.5)) if speed_mps is None else float(speed_mps)
-    if step_length_m is None:  # cadence 1.7-2.0 steps/s
-        step_length_m = speed / float(rng.uniform(1.7, 2.0))
+_MEAN_LEG_M = Skeleton().leg_length_m()
+
+
+def _froude(skel: Skeleton) -> float:
+    """Dynamic similarity: people of leg length L walk alike at speeds ~ sqrt(L), cadences
+    ~ 1/sqrt(L). Drawn defaults are scaled by this factor (given values are taken as they are)."""
+    return float(np.sqrt(skel.leg_length_m() / _MEAN_LEG_M))
+
+
+def _walk_params(rng: np.random.Generator, skel: Skeleton, speed_mps, step_length_m, **kw) -> GaitParams:
+    f = _froude(skel)
+    speed = float(rng.uniform(1.05, 1.45)) * f if speed_mps is None else float(speed_mps)
+    if step_length_m is None:  # faster walks take quicker steps: 1.7-2.0 steps/s for the mean leg
+        relative = np.clip((speed / f - 1.05) / 0.4, 0.0, 1.0)
+        cadence = (1.72 + 0.15 * relative + float(rng.uniform(-0.03, 0.03))) / f
+        step_length_m = speed / cadence
     style = dict(arm_swing_deg=float(rng.uniform(14, 26)), elbow_flex_deg=float(rng.uniform(10, 25)),
                  trunk_lean_deg=float(rng.uniform(2, 6)), sway_m=float(rng.uniform(0.012, 0.03)),
                  swing_knee_deg=float(rng.uniform(55, 63)))
@@ -60,15 +73,17 @@ def _walk_params(rng: np.random.Generator, speed_mps, step_length_m, **kw) -> Ga
 
 def walk(skel, rng, fps, duration_s, speed_mps=None, step_length_m=None, turn_rate_dps=0.0):
     """Walk from standing to standing; speed (m/s), step length (m), turn rate (deg/s)."""
-    p = _walk_params(rng, speed_mps, step_length_m, turn_rate_dps=float(turn_rate_dps))
+    p = _walk_params(rng, skel, speed_mps, step_length_m, turn_rate_dps=float(turn_rate_dps))
     return gait_plan(skel, p, duration_s, fps)
 
 
 def walk_curve(skel, rng, fps, duration_s, speed_mps=None, step_length_m=None,
                curve_amplitude_dps=None, curve_period_s=None):
-    """Walk along an S-shaped path (heading oscillates)."""
-    p = _walk_params(rng, speed_mps, step_length_m,
-                     curve_amplitude_dps=float(rng.uniform(20, 40) if curve_amplitude_dps is None
+    """Walk along an S-shaped path (heading oscillates); people slow down on curves."""
+    if speed_mps is None:
+        speed_mps = float(rng.uniform(0.9, 1.25)) * _froude(skel)
+    p = _walk_params(rng, skel, speed_mps, step_length_m,
+                     curve_amplitude_dps=float(rng.uniform(12, 25) if curve_amplitude_dps is None
                                                else curve_amplitude_dps),
                      curve_period_s=float(rng.uniform(5, 8) if curve_period_s is None else curve_period_s))
     return gait_plan(skel, p, duration_s, fps)
@@ -76,8 +91,9 @@ def walk_curve(skel, rng, fps, duration_s, speed_mps=None, step_length_m=None,
 
 def walk_backward(skel, rng, fps, duration_s, speed_mps=None, step_length_m=None):
     """Backward walking: a slow forward walk played in reverse (toe-first contact, as people do)."""
-    speed = float(rng.uniform(0.6, 0.9)) if speed_mps is None else speed_mps
-    p = _walk_params(rng, speed, step_length_m if step_length_m else speed / float(rng.uniform(1.5, 1.8)),
+    f = _froude(skel)
+    speed = float(rng.uniform(0.6, 0.9)) * f if speed_mps is None else speed_mps
+    p = _walk_params(rng, skel, speed, step_length_m if step_length_m else speed / (float(rng.uniform(1.5, 1.8)) / f),
                      arm_swing_deg=float(rng.uniform(6, 12)))
     return gait_plan(skel, p, duration_s, fps)
 
@@ -86,15 +102,20 @@ def side_step(skel, rng, fps, duration_s, speed_mps=None, step_length_m=None, di
     """Side-stepping to the left or right while facing forward."""
     if direction not in ("left", "right"):
         raise ConfigError(f"side_step direction={direction!r}: use 'left' or 'right'")
-    speed = float(rng.uniform(0.25, 0.4)) if speed_mps is None else speed_mps
-    p = _walk_params(rng, speed, step_length_m if step_length_m else speed / float(rng.uniform(1.3, 1.6)),
+    f = _froude(skel)
+    speed = float(rng.uniform(0.25, 0.4)) * f if speed_mps is None else speed_mps
+    p = _walk_params(rng, skel, speed, step_length_m if step_length_m else speed / (float(rng.uniform(1.3, 1.6)) / f),
                      direction_deg=90.0 if direction == "left" else -90.0, duty=0.65)
     return gait_plan(skel, p, duration_s, fps)
 
 
-def _run_params(rng, speed, step, lo, hi, cadence, duty, knee, **kw) -> GaitParams:
-    v = float(rng.uniform(lo, hi)) if speed is None else float(speed)
-    step = v / float(rng.uniform(*cadence)) if step is None else float(step)
+def _run_params(rng, skel, speed, step, lo, hi, cadence, duty, knee, **kw) -> GaitParams:
+    f = _froude(skel)
+    v = float(rng.uniform(lo, hi)) * f if speed is None else float(speed)
+    if step is None:  # cadence rises with speed across the range
+        relative = np.clip((v / f - lo) / (hi - lo), 0.0, 1.0)
+        step = v * f / (cadence[0] + (cadence[1] - cadence[0]) * relative)
+    step = float(step)
     return GaitParams(speed_mps=v, step_length_m=step, duty=duty, running=True,
                       arm_swing_deg=float(rng.uniform(25, 35)), elbow_flex_deg=float(rng.uniform(65, 85)),
                       trunk_lean_deg=float(rng.uniform(6, 10)), sway_m=0.01, swing_knee_deg=float(rng.uniform(*knee)),
@@ -104,13 +125,13 @@ def _run_params(rng, speed, step, lo, hi, cadence, duty, knee, **kw) -> GaitPara
 
 def jog(skel, rng, fps, duration_s, speed_mps=None, step_length_m=None, turn_rate_dps=0.0):
     """Jogging (2.0-2.6 m/s) with a short flight phase."""
-    return gait_plan(skel, _run_params(rng, speed_mps, step_length_m, 2.0, 2.6, (2.6, 2.9), 0.42, (85, 95),
+    return gait_plan(skel, _run_params(rng, skel, speed_mps, step_length_m, 2.0, 2.6, (2.6, 2.9), 0.42, (85, 95),
                                        turn_rate_dps=float(turn_rate_dps)), duration_s, fps)
 
 
 def run(skel, rng, fps, duration_s, speed_mps=None, step_length_m=None, turn_rate_dps=0.0):
     """Running (2.8-3.4 m/s) with a ballistic flight phase."""
-    return gait_plan(skel, _run_params(rng, speed_mps, step_length_m, 2.8, 3.4, (2.9, 3.2), 0.36, (95, 110),
+    return gait_plan(skel, _run_params(rng, skel, speed_mps, step_length_m, 2.8, 3.4, (2.9, 3.2), 0.36, (95, 110),
                                        turn_rate_dps=float(turn_rate_dps)), duration_s, fps)
 
 

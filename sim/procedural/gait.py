@@ -159,7 +159,7 @@ def gait_plan(skel: Skeleton, params: GaitParams, duration_s: float, fps: float)
     # Only weight-bearing legs hold the pelvis up. A leg in pre-swing (double support before its
     # lift-off) pushes off instead: its heel rises as far as the pelvis demands. A swing leg that
     # falls short is pulled in.
-    reach, swinging, pre_swing = [], {}, {}
+    reach, support, swinging, pre_swing = [], [], {}, {}
     for side, parity in (("r", 0), ("l", 1)):
         h = max_pelvis_height(skel, side, pelvis_xy, rotation, ankle_positions(skel, side, feet[side]),
                               margin=params.leg_extension)
@@ -174,6 +174,7 @@ def gait_plan(skel: Skeleton, params: GaitParams, duration_s: float, fps: float)
         h_push = max_pelvis_height(skel, side, pelvis_xy, rotation, ankle_positions(skel, side, raised),
                                    margin=PUSH_OFF_EXTENSION)
         reach.append(np.where(in_swing, np.inf, np.where(pushing, np.maximum(h, h_push), h)))
+        support.append(np.where(in_swing | pushing, np.inf, h))
         swinging[side], pre_swing[side] = in_swing, pushing
     raw_ceiling = np.minimum(np.minimum(*reach), stand.pelvis_height_m)
     ceiling = smooth_lower_envelope(raw_ceiling, fps)
@@ -187,10 +188,15 @@ def gait_plan(skel: Skeleton, params: GaitParams, duration_s: float, fps: float)
         # The pelvis bobs once per step, lowest at heel strike, as high as the stance legs allow.
         bob = 0.5 * params.bounce_m * (1 - np.cos(2 * np.pi * (t - landing[0]) / (0.5 * stride)))
         steady = envelope >= envelope.max() - 0.01  # the fully developed part of the gait
-        top = np.min((raw_ceiling + params.bounce_m - bob)[steady])
-        top = min(top, stand.pelvis_height_m - 0.01)
+        # Weight-bearing legs bound the pelvis strictly. Pushing legs bound it too (the knee flexes
+        # through pre-swing), except in the few tightest frames (a long push-off in a turn), where
+        # the toes leave the floor a little early instead of the whole walk being lowered.
+        slack = raw_ceiling + params.bounce_m - bob
+        held = np.minimum(np.minimum(*support), stand.pelvis_height_m) + params.bounce_m - bob
+        top = min(np.min(held[steady]), np.percentile(slack[steady], 2), stand.pelvis_height_m - 0.01)
         walk_z = top - params.bounce_m + bob
-        z = (1 - envelope) * stand.pelvis_height_m + envelope * np.minimum(walk_z, ceiling)
+        support_ceiling = smooth_lower_envelope(np.minimum(np.minimum(*support), stand.pelvis_height_m), fps)
+        z = (1 - envelope) * stand.pelvis_height_m + envelope * np.minimum(walk_z, support_ceiling)
 
     pelvis_pos = np.column_stack([pelvis_xy, z])
     for side in ("r", "l"):
