@@ -127,21 +127,21 @@ class SceneModel:
     def model(self) -> mujoco.MjModel:
         return self.humanoid.model
 
-    def pose(self, data: mujoco.MjData, qpos: np.ndarray, t_s: float) -> None:
-        """Put the world in its state at time t: body pose, panels, lights, then kinematics
-        (mj_camlight too: cameras and lights are placed there, not in mj_kinematics)."""
+    def pose(self, data: mujoco.MjData, qpos: np.ndarray, t_s: float,
+             panel_positions: dict[int, tuple] | None = None, light_scale: float = 1.0) -> None:
+        """Put the world in its state at time t: body pose, panels (on their schedules unless
+        `panel_positions` places some, by panel index), lights (their schedules times
+        `light_scale`), then kinematics (mj_camlight too: cameras and lights are placed there,
+        not in mj_kinematics)."""
         data.qpos[:] = qpos
-        self.apply_time(data, t_s)
+        panels = [o for o in self.scene.occluders if isinstance(o, MovingPanel)]
+        placed = panel_positions or {}
+        for k, (panel, mocap) in enumerate(zip(panels, self.panel_mocap_ids)):
+            data.mocap_pos[mocap] = placed[k] if k in placed else panel.position_at(np.array(t_s))
+        for k, light in enumerate(self.scene.lights):
+            self.dim_light(k, float(light.level_at(np.array(t_s))) * light_scale)
         mujoco.mj_kinematics(self.model, data)
         mujoco.mj_camlight(self.model, data)
-
-    def apply_time(self, data: mujoco.MjData, t_s: float) -> None:
-        """Panels and lights as they are at time t (call before kinematics / rendering)."""
-        panels = [o for o in self.scene.occluders if isinstance(o, MovingPanel)]
-        for panel, mocap in zip(panels, self.panel_mocap_ids):
-            data.mocap_pos[mocap] = panel.position_at(np.array(t_s))
-        for k, light in enumerate(self.scene.lights):
-            self.dim_light(k, float(light.level_at(np.array(t_s))))
 
     def dim_light(self, k: int, level: float) -> None:
         """Set light k to `level` (0..1) of its full intensity."""

@@ -201,13 +201,8 @@ def _camera(sm: SceneModel, camera: PinholeCamera, motion: Motion, ideal: Record
     frames_rgb = []
     for i in range(F):
         t = exposure[i]
-        sm.pose(data, qpos[frame_of[i]], t)
-        for p_idx, panel in enumerate(panels):  # a panel whose fault is off stays at its start
-            if p_idx in panel_shift:
-                data.mocap_pos[sm.panel_mocap_ids[p_idx]] = panel.end_m if panel_shift[p_idx][i] else panel.start_m
-        for k, light in enumerate(sm.scene.lights):  # a light fault dims what the schedule set
-            sm.dim_light(k, float(light.level_at(np.array(t))) * light_scale[i])
-        mujoco.mj_kinematics(sm.model, data)
+        panel_at = {p: (panels[p].end_m if on[i] else panels[p].start_m) for p, on in panel_shift.items()}
+        sm.pose(data, qpos[frame_of[i]], t, panel_positions=panel_at, light_scale=light_scale[i])
         lm = data.site_xpos[h.landmark_site_ids].copy()
         uv, _ = camera.project(lm)
         true_px[i] = uv
