@@ -6,7 +6,7 @@ intrinsics mapped onto MuJoCo's camera attributes so rendered pixels and project
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from functools import cached_property
 
 import cv2
@@ -137,15 +137,3 @@ class PinholeCamera:
                 "rotation_cam_to_world": self.rotation_cam_to_world.tolist(), "fps": self.fps,
                 "latency_s": self.latency_s, "convention": "OpenCV: x right, y down, z forward"}
 
-
-@dataclass(frozen=True)
-class CameraFrames:
-    """Timestamps of a camera's frames over a recording (exposure time and delivery time)."""
-
-    exposure_s: np.ndarray
-    delivered_s: np.ndarray = field(default_factory=lambda: np.zeros(0))
-
-
-def frame_times(camera: PinholeCamera, duration_s: float) -> CameraFrames:
-    exposure = np.arange(0.0, duration_s + 1e-9, 1.0 / camera.fps)
-    return CameraFrames(exposure_s=exposure, delivered_s=exposure + camera.latency_s)

@@ -24,8 +24,6 @@ GRAVITY_VECTOR_MPS2 = np.array([0.0, 0.0, -GRAVITY_MPS2])
 # Columns are the SMPL axes expressed in project axes: SMPL x(left) -> +Y, y(up) -> +Z, z(forward) -> +X.
 SMPL_TO_WORLD = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
 
-IDENTITY_QUAT = np.array([1.0, 0.0, 0.0, 0.0])
-
 # Earth-like magnetic field in the world frame, microtesla: +X is magnetic north, 65 deg inclination.
 MAGNETIC_FIELD_UT = np.array([20.3, 0.0, -43.6])
 
@@ -91,12 +89,6 @@ def quat_rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     u = q[..., 1:]
     t = 2.0 * cross3(u, v)
     return v + w * t + cross3(u, t)
-
-
-def axis_angle_to_quat(rotvec: np.ndarray) -> np.ndarray:
-    """(..., 3) rotation vectors (axis * angle, radians) -> (..., 4) quaternions."""
-    v = np.asarray(rotvec, float)
-    return quat(Rotation.from_rotvec(v.reshape(-1, 3)), v.shape[:-1])
 
 
 def quat_to_axis_angle(q: np.ndarray) -> np.ndarray:

@@ -13,6 +13,10 @@ from sim.frames import quat_multiply, quat_rotate
 from sim.skeleton import JOINT_INDEX, NUM_JOINTS, PARENTS, Skeleton
 
 
+CONTACT_HEIGHT_M = 0.05  # a sole point this close to the floor ...
+CONTACT_SPEED_MPS = 0.25  # ... and this slow is in contact (FACTS.md section 7)
+
+
 def forward_kinematics(skel: Skeleton, root_pos: np.ndarray, local_quats: np.ndarray
                        ) -> tuple[np.ndarray, np.ndarray]:
     """Global rotations (T, 24, 4) and joint positions (T, 24, 3) from a pose sequence."""
@@ -46,15 +50,18 @@ def foot_point_positions(skel: Skeleton, global_quats: np.ndarray, joint_pos: np
 
 
 def foot_contacts(skel: Skeleton, global_quats: np.ndarray, joint_pos: np.ndarray, fps: float,
-                  max_height_m: float = 0.05, max_speed_mps: float = 0.25) -> np.ndarray:
+                  max_height_m: float = CONTACT_HEIGHT_M, max_speed_mps: float = CONTACT_SPEED_MPS) -> np.ndarray:
     """(T, 2) contact labels for (left, right): a sole point near the floor and nearly still.
 
     Speed threshold follows the anchors' convention (FACTS.md section 7), with a height condition.
     """
-    pts = foot_point_positions(skel, global_quats, joint_pos)
+    return _contacts(foot_point_positions(skel, global_quats, joint_pos), fps, max_height_m, max_speed_mps)
+
+
+def _contacts(pts: dict[str, np.ndarray], fps: float, max_height_m: float, max_speed_mps: float) -> np.ndarray:
     labels = []
     for side in ("l", "r"):
-        on = np.zeros(global_quats.shape[0], bool)
+        on = np.zeros(pts[f"{side}_heel"].shape[0], bool)
         for name in (f"{side}_heel", f"{side}_ball"):
             p = pts[name]
             vel = np.gradient(p, 1.0 / fps, axis=0) if len(p) > 1 else np.zeros_like(p)
@@ -68,7 +75,7 @@ def foot_skate_m(skel: Skeleton, global_quats: np.ndarray, joint_pos: np.ndarray
     """Foot skate per stance phase (m): within each contact phase (see `foot_contacts`), the
     largest horizontal drift of a sole point while it touches the floor (below `touch_m`)."""
     pts = foot_point_positions(skel, global_quats, joint_pos)
-    contact = foot_contacts(skel, global_quats, joint_pos, fps)
+    contact = _contacts(pts, fps, CONTACT_HEIGHT_M, CONTACT_SPEED_MPS)
     out = []
     for k, side in enumerate(("l", "r")):
         edges = np.flatnonzero(np.diff(np.concatenate([[0], contact[:, k].astype(int), [0]])))

@@ -11,8 +11,7 @@ import cv2
 import numpy as np
 
 from sim.errors import ConfigError
-
-PHASE_NAMES = ("visible", "partly occluded", "hidden", "out of view", "dark")
+from sim.visibility import PHASES
 
 
 def write_overlay_video(path: str | os.PathLike, frames_rgb: list[np.ndarray], keypoints_px: np.ndarray,
@@ -39,7 +38,7 @@ def write_overlay_video(path: str | os.PathLike, frames_rgb: list[np.ndarray], k
                     if c > 0:
                         color = (0, int(255 * c), int(255 * (1 - c)))
                         cv2.circle(img, (int(round(u)), int(round(v))), 3, color, -1)
-                cv2.putText(img, PHASE_NAMES[int(phase[i])], (8, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.5,
+                cv2.putText(img, PHASES[int(phase[i])].replace("_", " "), (8, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.5,
                             (255, 255, 255), 1)
             writer.write(img)
     finally:

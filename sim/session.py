@@ -24,7 +24,7 @@ from sim.camera import PinholeCamera
 from sim.detector import DetectorProfile, detect, detector_profile
 from sim.errors import ConfigError
 from sim.faults import Fault, activity
-from sim.frames import quat_rotate
+from sim.frames import quat_rotate, quat_to_matrix
 from sim.humanoid import qpos_from_pose
 from sim.imu_errors import ImuProfile, apply_imu_errors, profile
 from sim.motion import Motion
@@ -32,9 +32,8 @@ from sim.recording import Recording
 from sim.replay import Replayer
 from sim.scene import Box, MovingPanel, Scene, SceneModel, build_scene
 from sim.skeleton import Skeleton
-from sim.visibility import OUT_OF_VIEW, VISIBLE, RayVisibility, RenderVisibility, brightness
+from sim.visibility import OUT_OF_VIEW, PHASES, VISIBLE, RayVisibility, RenderVisibility, brightness
 
-PHASES = ("visible", "partly_occluded", "hidden", "out_of_view", "dark")
 DARK_BELOW = 0.08  # scene brightness under which a frame counts as dark
 LIT_BRIGHTNESS = 0.29  # measured brightness of the person under full default light (render mode)
 
@@ -154,8 +153,6 @@ def simulate(motion: Motion, setup: SensorSetup = SensorSetup(), seed: int = 0,
 def _calibration(camera: PinholeCamera, imu) -> np.ndarray:
     """The rotation an estimator is given from the IMU global frame to the camera frame: the true
     one (world -> camera after the heading reset) with the calibration error applied. 3x3."""
-    from sim.frames import quat_to_matrix
-
     true = camera.rotation_cam_to_world.T @ quat_to_matrix(imu.global_to_world)
     return true @ quat_to_matrix(imu.calibration_error)
 

@@ -29,10 +29,6 @@ PARENTS: tuple[int, ...] = (
 )
 NUM_JOINTS = 24
 JOINT_INDEX = {name: i for i, name in enumerate(JOINT_NAMES)}
-# Left/right partner of each joint (itself for the midline), used for mirroring checks.
-MIRROR = tuple(
-    JOINT_INDEX[n.replace("l_", "#").replace("r_", "l_").replace("#", "r_")] for n in JOINT_NAMES
-)
 
 # Parent-relative rest offsets in SMPL's own frame (x left, y up, z forward), metres.
 _SMPL_OFFSETS = np.array([

@@ -16,11 +16,13 @@ import numpy as np
 
 from sim import anatomy
 from sim.camera import PinholeCamera
+from sim.humanoid import qpos_from_pose
 from sim.scene import SceneModel
 from sim.skeleton import JOINT_INDEX, PARENTS
 
 VISIBLE, OCCLUDED, OUT_OF_VIEW = 0, 1, 2
-STATUS_NAMES = ("visible", "occluded", "out_of_view")
+# Per-frame phase labels of what the camera could see (Recording stream cam_phase).
+PHASES = ("visible", "partly_occluded", "hidden", "out_of_view", "dark")
 
 
 def owner_bodies(scene_model: SceneModel) -> np.ndarray:
@@ -116,8 +118,6 @@ def both_methods(scene_model: SceneModel, camera: PinholeCamera, motion, every: 
                  ) -> tuple[np.ndarray, np.ndarray]:
     """Landmark status by ray casting and by rendering over a motion (every n-th frame), for
     comparing the two: returns (ray (N, 33), render (N, 33))."""
-    from sim.humanoid import qpos_from_pose
-
     h = scene_model.humanoid
     data = mujoco.MjData(scene_model.model)
     qpos = qpos_from_pose(h, motion.root_pos_m, motion.local_quats[:, 0], motion.local_quats)

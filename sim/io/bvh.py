@@ -13,9 +13,11 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from sim.errors import MotionFileError
-from sim.frames import euler_to_matrix
+from sim.errors import ConfigError, MotionFileError
+from sim.frames import euler_to_matrix, quat_to_matrix
+from sim.skeleton import JOINT_NAMES, PARENTS
 
+UNITS_M = {"m": 1.0, "cm": 0.01, "mm": 0.001, "inch": 0.0254, "cmu": 0.056444}  # metres per file unit
 _ROT = {"Xrotation": "X", "Yrotation": "Y", "Zrotation": "Z"}
 _POS = {"Xposition": 0, "Yposition": 1, "Zposition": 2}
 
@@ -72,6 +74,15 @@ class Bvh:
                 rot[:, i] = rot[:, j.parent] @ local
                 pos[:, i] = pos[:, j.parent] + np.einsum("tij,tj->ti", rot[:, j.parent], trans)
         return rot, pos
+
+
+def up_rotation(up: str) -> np.ndarray:
+    """Rotation taking a file's up axis to +Z (the project's up)."""
+    if up == "z":
+        return np.eye(3)
+    if up == "y":  # +Y -> +Z, +Z -> -Y
+        return np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
+    raise ConfigError(f"up_axis={up!r}: use 'y', 'z' or 'auto'")
 
 
 def _fail(path, message: str) -> MotionFileError:
@@ -179,16 +190,12 @@ def write_bvh(motion, path: str | Path, units: str = "cm", up_axis: str = "y",
               rotation_order: str = "ZXY", positions_on_all_joints: bool = False) -> Path:
     """Write a motion as a BVH file of the SMPL skeleton (joint names as in `sim.skeleton`), in the
     given units, up axis and rotation channel order; written atomically."""
-    from sim.frames import quat_to_matrix
-    from sim.io.retarget import UNITS_M, _up_rotation
-    from sim.skeleton import JOINT_NAMES, PARENTS
-
     if units not in UNITS_M:
         raise MotionFileError(f"{path}: unknown units {units!r}")
     if sorted(rotation_order.upper()) != ["X", "Y", "Z"]:
         raise MotionFileError(f"{path}: rotation order {rotation_order!r} is not a permutation of XYZ")
     order = rotation_order.upper()
-    to_file = _up_rotation(up_axis).T  # project frame -> file frame
+    to_file = up_rotation(up_axis).T  # project frame -> file frame
     per_unit = 1.0 / UNITS_M[units]
     skel = motion.skeleton
     children = {j: [c for c in range(len(JOINT_NAMES)) if PARENTS[c] == j] for j in range(len(JOINT_NAMES))}

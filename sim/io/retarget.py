@@ -29,12 +29,11 @@ from scipy.spatial.transform import Rotation
 
 from sim.errors import ConfigError, MotionFileError
 from sim.frames import euler_to_matrix, frame_from_axes, matrix_to_quat
-from sim.io.bvh import Bvh, read_bvh
+from sim.io.bvh import UNITS_M, Bvh, read_bvh, up_rotation
 from sim.motion import Motion
 from sim.skeleton import (JOINT_INDEX, JOINT_LIMITS, JOINT_NAMES, NUM_JOINTS, PARENTS, BodyShape,
                           Skeleton)
 
-UNITS_M = {"m": 1.0, "cm": 0.01, "mm": 0.001, "inch": 0.0254, "cmu": 0.056444}
 TYPICAL_LEG_M = 0.80  # hip to ankle of an adult, for unit detection
 REQUIRED = ("pelvis", "l_hip", "r_hip", "l_knee", "r_knee", "l_ankle", "r_ankle", "l_foot", "r_foot",
             "neck", "head", "l_shoulder", "r_shoulder", "l_elbow", "r_elbow", "l_wrist", "r_wrist")
@@ -97,15 +96,6 @@ def _unit(v: np.ndarray) -> np.ndarray:
     return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-12)
 
 
-def _up_rotation(up: str) -> np.ndarray:
-    """Rotation taking the file's up axis to +Z (the project's up)."""
-    if up == "z":
-        return np.eye(3)
-    if up == "y":  # +Y -> +Z, +Z -> -Y
-        return np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
-    raise ConfigError(f"up_axis={up!r}: use 'y', 'z' or 'auto'")
-
-
 def _hinge_axis_local(rot: np.ndarray, upper: np.ndarray, lower: np.ndarray, prior: np.ndarray
                       ) -> np.ndarray:
     """The hinge axis of a knee or elbow in the rig bone's frame.
@@ -162,7 +152,7 @@ def _file_axes(bvh: Bvh, pos_file: np.ndarray, b: dict, up_axis: str) -> tuple[n
             raise MotionFileError(f"{bvh.path}: cannot tell the up axis (the head is not above the "
                                   "pelvis along Y or Z); pass up_axis='y' or 'z'")
         up_axis = "yz"[axis - 1]
-    return _up_rotation(up_axis), up_axis
+    return up_rotation(up_axis), up_axis
 
 
 def _file_units(bvh: Bvh, pos_file: np.ndarray, b: dict, units: str) -> tuple[str, float, float]:

@@ -17,6 +17,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from sim.frames import frame_from_axes, matrix_to_quat, quat
+from sim.kinematics import foot_point_positions, forward_kinematics
 from sim.skeleton import JOINT_INDEX, JOINT_LIMITS, NUM_JOINTS, Skeleton
 
 
@@ -185,8 +186,6 @@ def _swing_in_joint_space(skel: Skeleton, plan: BodyPlan, local: np.ndarray, sid
     Hermite from lift-off to touch-down matching the stance angles and rates at both ends, plus a
     knee flexion (and matching ankle) bump peaking mid-swing. The knee bump grows where a foot
     would pass closer than MIN_TOE_CLEARANCE_M to the floor."""
-    from sim.kinematics import foot_point_positions, forward_kinematics  # avoid an import cycle
-
     T = local.shape[0]
     names = [f"{side}_{j}" for j in _LEG_JOINTS]
     ids = [JOINT_INDEX[n] for n in names]
