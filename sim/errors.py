@@ -20,3 +20,7 @@ class MotionFileError(TestbedError, ValueError):
 
 class RecordingError(TestbedError, ValueError):
     """A saved Recording cannot be read or does not match the schema."""
+
+
+class DatasetError(TestbedError, ValueError):
+    """A dataset shard or manifest is missing, truncated, corrupt, inconsistent or fails its checksum."""
