@@ -4,6 +4,10 @@ pytorch-kinematics loads one hinge per body, so each 3-DoF joint becomes three n
 one hinge each, in the joint's Euler order from `sim.body.skeleton.JOINT_LIMITS`; hinge angles are then
 exactly `joint_angles_deg` in radians. The chain is rooted at the pelvis; the root pose is applied
 here. The sites (IMUs, landmarks) are the ones `sim.body.anatomy` defines for the MuJoCo model.
+
+Entries: `forward` from hinge angles, `forward_rotmat` from local rotation matrices (the form
+estimators produce; decomposed into the hinge angles in torch with `roma`, so gradients reach
+the rotations), `forward_pose` from numpy quaternion poses.
 """
 
 from __future__ import annotations
@@ -11,6 +15,7 @@ from __future__ import annotations
 import numpy as np
 import pytorch_kinematics as pk
 import pytorch_kinematics.mjcf as pk_mjcf
+import roma
 import torch
 from dm_control import mjcf
 
@@ -93,12 +98,31 @@ class KinematicChain:
         """World positions (B, len(frames), 3) of named frames from hinge angles (B, 69) in
         `hinge_angles` order, root positions (B, 3) and root quaternions (B, 4, w x y z); all
         torch tensors, differentiable in each."""
+        r = pk.transforms.quaternion_to_matrix(root_quat / root_quat.norm(dim=-1, keepdim=True))
+        return torch.einsum("bij,bfj->bfi", r, self._pelvis_frame_positions(angles_rad, frames)) + root_pos_m[:, None, :]
+
+    def _pelvis_frame_positions(self, angles_rad: torch.Tensor, frames: list[str]) -> torch.Tensor:
         theta = angles_rad.new_zeros(angles_rad.shape[0], len(self._param_index))
         theta = theta.index_copy(1, self._param_index, angles_rad)
         tfs = self.chain.forward_kinematics(theta, frame_indices=self.chain.get_frame_indices(*frames))
-        local = torch.stack([tfs[f].get_matrix()[:, :3, 3] for f in frames], dim=1)
-        r = pk.transforms.quaternion_to_matrix(root_quat / root_quat.norm(dim=-1, keepdim=True))
-        return torch.einsum("bij,bfj->bfi", r, local) + root_pos_m[:, None, :]
+        return torch.stack([tfs[f].get_matrix()[:, :3, 3] for f in frames], dim=1)
+
+    def hinge_angles_torch(self, local_rotmat: torch.Tensor) -> torch.Tensor:
+        """(B, 24, 3, 3) local rotation matrices -> (B, 69) hinge angles (rad) in `hinge_angles`
+        order, in torch (roma's intrinsic Euler decomposition, the same as scipy's `as_euler` with
+        upper-case axes), differentiable away from each joint's gimbal lock (middle angle +-90 deg,
+        which the orders keep outside the joints' ranges)."""
+        cols = [roma.rotmat_to_euler(JOINT_LIMITS[n].order, local_rotmat[:, j]) for j, n in enumerate(JOINT_NAMES) if j]
+        return torch.cat(cols, dim=1)
+
+    def forward_rotmat(self, local_rotmat: torch.Tensor, root_pos_m: torch.Tensor, frames: list[str]) -> torch.Tensor:
+        """Positions (B, len(frames), 3) of named frames from local rotation matrices (B, 24, 3, 3)
+        child -> parent, whose joint 0 is the root orientation (pelvis body -> output frame, the
+        project's convention), and root (pelvis joint) positions (B, 3) in the output frame; torch
+        in and out, gradients reach every rotation and the root position."""
+        angles = self.hinge_angles_torch(local_rotmat)
+        local = self._pelvis_frame_positions(angles, frames)
+        return torch.einsum("bij,bfj->bfi", local_rotmat[:, 0], local) + root_pos_m[:, None, :]
 
     def forward_pose(self, root_pos: np.ndarray, root_quat: np.ndarray, local_quats: np.ndarray,
                      frames: list[str]) -> torch.Tensor:
