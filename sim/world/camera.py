@@ -42,6 +42,8 @@ class PinholeCamera:
     fps: float = 30.0
     latency_s: float = 0.0
     name: str = "camera"
+    roll_deg: float = 0.0  # turn of the camera about its optical axis after the look-at (+: x towards y)
+
 
     def __post_init__(self) -> None:
         where = f"camera '{self.name}'"
@@ -49,7 +51,7 @@ class PinholeCamera:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
                 raise ConfigError(f"{where}: {name}={value!r} must be a whole number of pixels")
-        for name in ("fov_deg", "fx", "fy", "cx", "cy", "fps", "latency_s"):
+        for name in ("fov_deg", "fx", "fy", "cx", "cy", "fps", "latency_s", "roll_deg"):
             value = getattr(self, name)
             if value is not None and (isinstance(value, bool) or not isinstance(value, (int, float, np.number))
                                       or not np.isfinite(value)):
@@ -93,6 +95,8 @@ class PinholeCamera:
             raise ConfigError(f"{where}: frame rate {self.fps} Hz is outside [1, 240]")
         if not (0.0 <= self.latency_s <= 1.0):
             raise ConfigError(f"{where}: latency {self.latency_s} s is outside [0, 1]")
+        if not (-180.0 <= self.roll_deg <= 180.0):
+            raise ConfigError(f"{where}: roll_deg={self.roll_deg} is outside [-180, 180]")
         view = np.asarray(self.look_at_m, float) - np.asarray(self.position_m, float)
         if np.linalg.norm(view) < 1e-6:
             raise ConfigError(f"{where}: look_at_m equals position_m")
@@ -110,8 +114,13 @@ class PinholeCamera:
 
     @cached_property
     def rotation_cam_to_world(self) -> np.ndarray:
-        """Columns: the camera's x (right), y (down), z (forward) axes in the world."""
-        return look_at_rotation(np.asarray(self.look_at_m, float) - np.asarray(self.position_m, float), WORLD_UP)
+        """Columns: the camera's x (right), y (down), z (forward) axes in the world: the look-at frame
+        (x level) turned by `roll_deg` about z."""
+        R = look_at_rotation(np.asarray(self.look_at_m, float) - np.asarray(self.position_m, float), WORLD_UP)
+        if self.roll_deg == 0.0:
+            return R
+        c, s = np.cos(np.radians(self.roll_deg)), np.sin(np.radians(self.roll_deg))
+        return R @ np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
     @cached_property
     def _extrinsics(self):
