@@ -1,0 +1,200 @@
+"""Training of the six RobustCap networks on batches of windows (the dataset reader's items).
+
+One step: inputs from observations (estimator.robustcap.features), targets from ground truth
+(estimator.robustcap.targets), the authors' missing-keypoint augmentation (whole landmark segments
+zeroed per window) on the P2/T3 inputs, every network's loss, one Adam step over all of them.
+No extra noise is added: the simulated IMU and detector signals carry their errors already. Each
+LSTM starts from its init network on the window's first true pose (PIP's practice); T3 from the
+first true root position. P3 learns from the fused P1/P2 joints (detached) it will see at run time
+(`p3_on_predictions`), not from the truth. The best validation weights are kept per network.
+Checkpoints hold the configuration, the weights and a manifest (dataset manifest, seeds, commit).
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from collections.abc import Iterable, Iterator
+from pathlib import Path
+
+import torch
+
+from sim.atomic import atomic_path
+from sim.errors import ConfigError
+from estimator.robustcap import losses
+from estimator.robustcap.config import NETWORKS, RobustCapConfig
+from estimator.robustcap.features import assemble_vision, occlude_segments, window_inputs
+from estimator.robustcap.networks import RobustCapNetworks, camera_to_root, fuse_joints
+from estimator.robustcap.targets import window_targets
+
+CHECKPOINT_FORMAT = 1
+LOSS_NAMES = ("p1", "p2", "p3_rot", "p3_fk", "t1", "t2", "t3")
+NET_OF_LOSS = {"p1": "p1", "p2": "p2", "p3_rot": "p3", "p3_fk": "p3", "t1": "t1", "t2": "t2", "t3": "t3"}
+
+
+def batch_losses(model: RobustCapNetworks, window: dict[str, torch.Tensor],
+                 generator: torch.Generator | None = None) -> dict[str, torch.Tensor]:
+    """Every network's loss on a batch of windows; `generator` given: the occlusion augmentation
+    is drawn from it (training), None: the inputs as they are (validation)."""
+    cfg = model.config
+    x = window_inputs(window, cfg.accel_scale_mps2, cfg.keypoint_hold_s)
+    y = window_targets(window)
+    kp_rel, kp_z1, conf = x["kp_rel"], x["kp_z1"], x["conf"]
+    if generator is not None and cfg.occlusion_prob > 0:
+        kp_rel, kp_z1, conf = occlude_segments(kp_rel, kp_z1, conf, cfg.occlusion_prob, generator)
+    vision = assemble_vision(x["x_c"], kp_rel, kp_z1, conf)
+    sigma = conf.mean(dim=-1)
+    first_root, first_cam = y["joints_root"][:, 0], y["joints_cam"][:, 0]
+    p1 = model.p1(x["x_r"], init=first_root)
+    p2 = model.p2(vision["p2_in"], init=first_cam)
+    C = window["imu_global_to_camera"].float()
+    if cfg.p3_on_predictions:
+        fused = fuse_joints(sigma, p1.detach(), camera_to_root(p2.detach(), C, x["root_rot"]))
+    else:
+        fused = y["joints_root"]
+    p3 = model.p3(torch.cat([fused, x["x_r"]], dim=-1), init=first_root)
+    t1 = model.t1(x["x_r"], init=first_root)
+    t2 = model.t2(x["x_r"], init=first_root)
+    t3 = model.t3(vision["t3_in"], init=y["root_pos_cam_m"][:, 0])
+    rot, fk = losses.rotation_losses(p3, y["rot6d"], y["bone_offsets_m"], y["joints_root"])
+    return {
+        "p1": losses.joint_loss(p1, y["joints_root"]), "p2": losses.joint_loss(p2, y["joints_cam"]),
+        "p3_rot": cfg.rotation_weight * rot, "p3_fk": cfg.fk_weight * fk,
+        "t1": losses.contact_loss(t1, y["contact"]), "t2": losses.vector_loss(t2, y["root_vel_root_mps"]),
+        "t3": losses.vector_loss(t3, y["root_pos_cam_m"]),
+    }
+
+
+def net_losses(loss: dict[str, float]) -> dict[str, float]:
+    """Per-network totals (P3: rotation + FK terms) of a loss dict."""
+    out = dict.fromkeys(NETWORKS, 0.0)
+    for k, v in loss.items():
+        out[NET_OF_LOSS[k]] += float(v)
+    return out
+
+
+class Trainer:
+    """Adam over all six networks (their parameters are disjoint: P3's input is detached), a
+    seeded generator for the augmentation, and the best validation weights per network."""
+
+    def __init__(self, config: RobustCapConfig, model: RobustCapNetworks | None = None):
+        torch.manual_seed(config.seed)  # weight init: nn.Module draws from torch's global generator
+        self.config = config
+        self.model = model or RobustCapNetworks(config)
+        self.optimizer = torch.optim.Adam(self.model.parameters(), lr=config.learning_rate,
+                                          weight_decay=config.weight_decay)
+        self.generator = torch.Generator().manual_seed(config.seed)
+        self.best_val = dict.fromkeys(NETWORKS, math.inf)
+        self.best_state = {n: copy.deepcopy(net.state_dict()) for n, net in self.model.nets.items()}
+        self.steps = 0
+
+    def train_step(self, window: dict[str, torch.Tensor]) -> dict[str, float]:
+        self.model.train()
+        loss = batch_losses(self.model, window, self.generator)
+        total = sum(loss.values())
+        values = {k: float(v.detach()) for k, v in loss.items()}
+        if not torch.isfinite(total):
+            raise FloatingPointError(f"training step {self.steps}: loss is not finite ({values})")
+        self.optimizer.zero_grad(set_to_none=True)
+        total.backward()
+        if self.config.grad_clip > 0:
+            torch.nn.utils.clip_grad_norm_(self.model.parameters(), self.config.grad_clip)
+        self.optimizer.step()
+        self.steps += 1
+        return values
+
+    @torch.no_grad()
+    def evaluate(self, windows: Iterable[dict[str, torch.Tensor]]) -> dict[str, float]:
+        """Mean losses over batches (dropout off, no augmentation)."""
+        self.model.eval()
+        sums, n = dict.fromkeys(LOSS_NAMES, 0.0), 0
+        for window in windows:
+            for k, v in batch_losses(self.model, window).items():
+                sums[k] += float(v)
+            n += 1
+        if n == 0:
+            raise ConfigError("evaluate: no validation batches")
+        return {k: v / n for k, v in sums.items()}
+
+    def keep_best(self, val: dict[str, float]) -> list[str]:
+        """Store the weights of each network whose validation loss improved; their names."""
+        improved = []
+        for name, value in net_losses(val).items():
+            if value < self.best_val[name]:
+                self.best_val[name] = value
+                self.best_state[name] = copy.deepcopy(self.model.nets[name].state_dict())
+                improved.append(name)
+        return improved
+
+    def load_best(self) -> None:
+        for name, state in self.best_state.items():
+            self.model.nets[name].load_state_dict(state)
+
+    def fit(self, batches: Iterator[dict[str, torch.Tensor]], steps: int,
+            val_batches: list[dict[str, torch.Tensor]] | None = None, val_every: int = 100,
+            progress: bool = True) -> list[dict]:
+        """`steps` training steps from `batches` (an endless iterator), validating every
+        `val_every` steps and at the end; the best validation weights are loaded at the end.
+        Returns the log: one dict per validation (step, train losses averaged since the last, val)."""
+        from tqdm import tqdm
+
+        log, acc, n = [], dict.fromkeys(LOSS_NAMES, 0.0), 0
+        bar = tqdm(range(steps), disable=not progress, unit="step", dynamic_ncols=True)
+        for i in bar:
+            loss = self.train_step(next(batches))
+            for k, v in loss.items():
+                acc[k] += v
+            n += 1
+            bar.set_postfix({k: f"{v:.3g}" for k, v in net_losses(loss).items()}, refresh=False)
+            if val_batches is not None and ((i + 1) % val_every == 0 or i + 1 == steps):
+                val = self.evaluate(val_batches)
+                entry = {"step": self.steps, "train": {k: v / n for k, v in acc.items()}, "val": val,
+                         "improved": self.keep_best(val)}
+                log.append(entry)
+                bar.write(f"step {self.steps}: val " + " ".join(f"{k} {v:.4g}" for k, v in net_losses(val).items()))
+                acc, n = dict.fromkeys(LOSS_NAMES, 0.0), 0
+        if val_batches is not None:
+            self.load_best()
+        return log
+
+
+def save_checkpoint(path: str | Path, model: RobustCapNetworks, manifest: dict | None = None) -> Path:
+    """Write the configuration, the weights and `manifest` (JSON-able: dataset manifest, seeds,
+    commit, log...) atomically to one torch file."""
+    payload = {"format": CHECKPOINT_FORMAT, "config": model.config.to_dict(),
+               "state_dict": model.state_dict(), "manifest": manifest or {}}
+    path = Path(path)
+    with atomic_path(path) as tmp:
+        torch.save(payload, tmp)
+    return path
+
+
+def load_checkpoint(path: str | Path) -> tuple[RobustCapNetworks, dict]:
+    """(networks in eval mode, manifest) from `save_checkpoint`'s file; a ConfigError naming the
+    file for anything else."""
+    path = Path(path)
+    where = f"checkpoint '{path}'"
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=True)
+    except FileNotFoundError:
+        raise ConfigError(f"{where}: no such file") from None
+    except Exception as exc:  # torch raises many kinds on a corrupt file
+        raise ConfigError(f"{where}: not a readable checkpoint ({type(exc).__name__}: {exc})") from None
+    if not isinstance(payload, dict) or payload.get("format") != CHECKPOINT_FORMAT:
+        raise ConfigError(f"{where}: not a RobustCap checkpoint of format {CHECKPOINT_FORMAT}")
+    model = RobustCapNetworks(RobustCapConfig.from_dict(payload["config"], f"{where}: config"))
+    try:
+        model.load_state_dict(payload["state_dict"])
+    except RuntimeError as exc:
+        raise ConfigError(f"{where}: weights do not match the configuration ({exc})") from None
+    model.eval()
+    return model, payload["manifest"]
+
+
+def training_manifest(config: RobustCapConfig, dataset_manifest: dict | None = None, **extra) -> dict:
+    """What a checkpoint says about how it was made: configuration, seed, dataset manifest, package
+    versions and commit (sim.datasets.build.created_by), plus `extra` (log, steps)."""
+    from sim.datasets.build import created_by
+
+    return {"config": config.to_dict(), "seed": config.seed, "dataset_manifest": dataset_manifest,
+            "created_by": created_by(), **extra}
