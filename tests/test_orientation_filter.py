@@ -9,8 +9,9 @@ from scipy.spatial.transform import Rotation
 from sim.body.anatomy import ROOT_IMU_INDEX
 from sim.errors import ConfigError
 from sim.frames import heading_of, quat_rotate
-from sim.sensors.imu_errors import (PROFILES, RESET_FORWARD_AXIS_SENSOR, allan_deviation, allan_figures, heading_error_deg,
-                            orientation_error_deg, static_gyro_error_radps)
+from sim.sensors.imu_errors import (HUBER_K, PROFILES, RESET_FORWARD_AXIS_SENSOR, _filter_kernel, _rotvec_matrix_into,
+                            allan_deviation, allan_figures, heading_error_deg, orientation_error_deg,
+                            static_gyro_error_radps)
 from sim.motions.procedural.library import make_clip, sequence
 from sim.capture.replay import replay
 from sim.validation import held_pose, imu_errors_on, reported_truth
@@ -126,3 +127,73 @@ def test_session_records_each_sensors_drawn_time_offset():
         y = gyro[:, s]
         score = [np.sum(np.roll(ideal[:, s], k, axis=0)[15:-15] * y[15:-15]) for k in lags]
         assert lags[int(np.argmax(score))] == pytest.approx(offsets[s] * FPS, abs=1.0), (s, offsets[s])
+
+
+def _scipy_filter_steps(rate_dt, accel_in, mag, f_world0, q0, P0, q_angle, q_bias, r_up, r_heading, keep, dt, north):
+    """The filter's steps written the plain way (scipy rotations composed as quaternions, a linear
+    solve for the gain, the Joseph form as a product): the reference for the compiled kernel."""
+    T, S, _ = accel_in.shape
+    att, bias, P, f_world = Rotation.from_quat(q0, scalar_first=True), np.zeros((S, 3)), P0.copy(), f_world0.copy()
+    out = [att.as_matrix()]
+    for k in range(1, T):
+        turn = Rotation.from_rotvec(rate_dt[k] - dt * bias)
+        att = att * turn
+        F = np.zeros((S, 6, 6))
+        F[:, :3, :3], F[:, :3, 3:], F[:, 3:, 3:] = turn.as_matrix().transpose(0, 2, 1), -dt * np.eye(3), np.eye(3)
+        P = F @ P @ F.transpose(0, 2, 1) + np.diag([1.0, 1, 1, 0, 0, 0]) * q_angle[k][:, None, None] + np.diag([0.0, 0, 0, 1, 1, 1]) * q_bias
+        f_world = keep * f_world + att.apply(accel_in[k])
+        up_meas = att.apply(f_world / np.linalg.norm(f_world, axis=1, keepdims=True), inverse=True)
+        up_pred = att.apply([0.0, 0.0, 1.0], inverse=True)
+        H = np.zeros((S, 3, 6))
+        H[:, :, :3] = np.cross(up_pred[:, None, :], np.eye(3)[None]).transpose(0, 2, 1)  # [up_pred]x
+        innov, innov_cov = up_meas - up_pred, H @ P @ H.transpose(0, 2, 1)
+        spread = np.sqrt(0.5 * np.trace(innov_cov, axis1=1, axis2=2) + r_up[k])
+        r_eff = r_up[k] * np.maximum(1.0, np.linalg.norm(innov, axis=1) / (HUBER_K * spread))
+        gain = P @ H.transpose(0, 2, 1) @ np.linalg.inv(innov_cov + r_eff[:, None, None] * np.eye(3))
+        dx = (gain @ innov[:, :, None])[..., 0]
+        P = (np.eye(6) - gain @ H) @ P
+        if mag is not None:
+            m_world = att.apply(mag[k])
+            h = np.concatenate([up_pred, np.zeros((S, 3))], axis=1)
+            innov_h = np.angle(np.exp(1j * (north - np.arctan2(m_world[:, 1], m_world[:, 0])))) - np.sum(h * dx, axis=1)
+            gain_h = (P @ h[:, :, None])[..., 0] / (np.sum(h * (P @ h[:, :, None])[..., 0], axis=1) + r_heading)[:, None]
+            gain_h[:, :3] = up_pred * np.sum(gain_h[:, :3] * up_pred, axis=1, keepdims=True)
+            A = np.eye(6) - gain_h[:, :, None] * h[:, None, :]
+            P = A @ P @ A.transpose(0, 2, 1) + r_heading * gain_h[:, :, None] * gain_h[:, None, :]
+            dx = dx + gain_h * innov_h[:, None]
+        att, bias = att * Rotation.from_rotvec(dx[:, :3]), bias + dx[:, 3:]
+        P = 0.5 * (P + P.transpose(0, 2, 1))
+        out.append(att.as_matrix())
+    return np.array(out)
+
+
+@pytest.mark.parametrize("with_mag", [True, False])
+def test_compiled_filter_steps_match_the_plain_scipy_steps(with_mag):
+    # random sensors turning at up to a few rad/s, with accelerations that set the Huber weight
+    # off and on, and a magnetometer that disagrees with the start heading
+    rng = np.random.default_rng(4)
+    T, S, dt = 240, 3, 1 / 60
+    q0 = Rotation.random(S, random_state=5).as_quat(scalar_first=True)
+    truth = Rotation.from_quat(np.repeat(q0, T, axis=0), scalar_first=True)
+    accel = truth.apply([0.0, 0.0, 9.81], inverse=True).reshape(S, T, 3).transpose(1, 0, 2) + rng.normal(0, 3.0, (T, S, 3))
+    mag = rng.normal(0, 5.0, (T, S, 3)) + np.array([20.3, 5.0, -43.6])
+    keep = np.exp(-dt / 3.0)
+    P0 = np.zeros((S, 6, 6))
+    P0[:, :3, :3], P0[:, 3:, 3:] = 1e-3 * np.eye(3), 1e-6 * np.eye(3)
+    inputs = dict(rate_dt=rng.normal(0, 2.0, (T, S, 3)) * dt, accel_in=(1 - keep) * accel,
+                  f_world0=Rotation.from_quat(q0, scalar_first=True).apply(accel[0]), P0=P0,
+                  q_angle=rng.uniform(1e-8, 1e-6, (T, S)), q_bias=1e-11, r_up=rng.uniform(1e-5, 1e-3, (T, S)),
+                  r_heading=0.015, keep=keep, dt=dt, north=0.3)
+    compiled = np.empty((T, S, 3, 3))
+    _filter_kernel(inputs["rate_dt"], inputs["accel_in"], mag if with_mag else np.zeros((1, S, 3)), with_mag,
+                   inputs["f_world0"], Rotation.from_quat(q0, scalar_first=True).as_matrix(), P0, inputs["q_angle"],
+                   inputs["q_bias"], inputs["r_up"], inputs["r_heading"], keep, dt, inputs["north"], compiled)
+    plain = _scipy_filter_steps(mag=mag if with_mag else None, q0=q0, **inputs)
+    assert np.abs(plain - np.eye(3)).max() > 0.5  # the sensors did turn
+    np.testing.assert_allclose(compiled, plain, atol=1e-12)  # measured 5e-15
+    # the kernel's rotation-vector conversion, down to tiny and zero vectors
+    vectors = np.concatenate([rng.normal(0, 1.5, (20, 3)), rng.normal(0, 1e-7, (5, 3)), np.zeros((1, 3))])
+    for v in vectors:
+        matrix = np.empty((3, 3))
+        _rotvec_matrix_into(v[0], v[1], v[2], matrix)
+        np.testing.assert_allclose(matrix, Rotation.from_rotvec(v).as_matrix(), atol=1e-15)

@@ -14,8 +14,9 @@ Flicker noise is made as a bank of first-order Gauss-Markov processes with corre
 spread evenly in log time (a standard approximation of a 1/f spectrum), scaled so that the
 minimum of the model's total Allan deviation (all three terms) is 0.664 B.
 
-The orientation filter is an error-state Kalman filter per sensor (attitude error and gyro bias,
-all six sensors at once in numpy). It is propagated with the orientation increment of each output
+The orientation filter is an error-state Kalman filter per sensor (attitude error and gyro bias;
+what does not depend on the state is prepared in numpy for all samples at once, and the steps,
+sequential, run compiled by numba). It is propagated with the orientation increment of each output
 interval, as Xsens-type sensors integrate their gyros internally at a high rate (strapdown
 integration; Xsens DOT samples at 800 Hz and streams at up to 60 Hz, FACTS.md section 5), with the
 gyro errors added to it as a mean rate. Tilt is corrected from gravity's direction in the specific
@@ -39,14 +40,15 @@ from dataclasses import dataclass, field, replace
 from functools import lru_cache
 
 import numpy as np
+from numba import njit
 from scipy.signal import lfilter
 from scipy.spatial.transform import Rotation
 
 from sim.body.anatomy import ROOT_IMU_INDEX
 from sim.errors import ConfigError
 from sim.frames import (GRAVITY_MPS2, GRAVITY_VECTOR_MPS2, MAGNETIC_FIELD_UT, frame_from_axes, matrix_to_quat, quat,
-                        quat_conjugate, quat_multiply, quat_rotate, quat_to_axis_angle, rot, swing_twist, twist_angle,
-                        yaw_quat)
+                        quat_conjugate, quat_continuous, quat_multiply, quat_rotate, quat_to_axis_angle, quat_to_matrix,
+                        swing_twist, twist_angle, yaw_quat)
 from sim.registry import Registry
 from sim.world.magnetic import MagneticZone
 
@@ -311,18 +313,167 @@ def _shift(x: np.ndarray, offsets_s: np.ndarray, fps: float) -> np.ndarray:
     return out
 
 
-def _skew_into(out: np.ndarray, v: np.ndarray) -> None:
-    """Write the cross-product matrices [v]x of (S, 3) vectors into out[:, :3, :3]."""
-    out[:, 0, 1], out[:, 0, 2], out[:, 1, 2] = -v[:, 2], v[:, 1], -v[:, 0]
-    out[:, 1, 0], out[:, 2, 0], out[:, 2, 1] = v[:, 2], -v[:, 1], v[:, 0]
-
-
 def initial_orientation(accel_mps2: np.ndarray, mag_ut: np.ndarray, north_rad: float = 0.0) -> np.ndarray:
     """(S, 4) sensor -> world orientation of still sensors from one accelerometer sample (up) and one
     magnetometer sample (north at north_rad from +X), by the triad construction."""
     m = frame_from_axes(accel_mps2, mag_ut)  # columns: up, north, west, in the sensor frame
     sensor_to_magnetic = matrix_to_quat(np.swapaxes(m[..., [1, 2, 0]], -1, -2))
     return quat_multiply(yaw_quat(np.full(len(m), north_rad)), sensor_to_magnetic)
+
+
+@njit(cache=True)
+def _rotvec_matrix_into(v0: float, v1: float, v2: float, out: np.ndarray) -> None:
+    """out (3, 3) = the rotation by rotation vector v (the half-angle quaternion's homogeneous
+    quadratic form, as scipy's from_rotvec(...).as_matrix(); a zero vector gives identity)."""
+    angle = np.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
+    w = np.cos(0.5 * angle)
+    scale = np.sin(0.5 * angle) / max(angle, 1e-300)
+    x, y, z = scale * v0, scale * v1, scale * v2
+    out[0, 0] = w * w + x * x - y * y - z * z
+    out[0, 1] = 2.0 * (x * y - w * z)
+    out[0, 2] = 2.0 * (x * z + w * y)
+    out[1, 0] = 2.0 * (x * y + w * z)
+    out[1, 1] = w * w - x * x + y * y - z * z
+    out[1, 2] = 2.0 * (y * z - w * x)
+    out[2, 0] = 2.0 * (x * z - w * y)
+    out[2, 1] = 2.0 * (y * z + w * x)
+    out[2, 2] = w * w - x * x - y * y + z * z
+
+
+@njit(cache=True)
+def _filter_kernel(rate_dt: np.ndarray, accel_in: np.ndarray, mag: np.ndarray, use_mag: bool, f_world0: np.ndarray,
+                   attitude0: np.ndarray, P0: np.ndarray, q_angle: np.ndarray, q_bias: float, r_up: np.ndarray,
+                   r_heading: float, keep: float, dt: float, north_rad: float, out: np.ndarray) -> None:
+    """The error-state filter's sequential part, one sensor at a time (sensors are independent):
+    writes the attitude matrices (T, S, 3, 3) into out. Inputs as prepared by orientation_filter:
+    rate_dt the measured increments, accel_in the specific force already weighted by (1 - keep),
+    q_angle / q_bias the process noise, r_up the tilt measurement's variance per sample."""
+    T, S = accel_in.shape[0], accel_in.shape[1]
+    R = np.empty((3, 3))  # attitude, sensor -> world
+    A = np.empty((3, 3))  # attitude after the step's turn
+    turn = np.empty((3, 3))
+    corr = np.empty((3, 3))
+    P = np.empty((6, 6))
+    FP = np.empty((6, 6))
+    F = np.zeros((6, 6))
+    K = np.zeros((3, 3))
+    PHt = np.empty((6, 3))
+    C = np.empty((3, 3))
+    Ci = np.empty((3, 3))
+    gain = np.empty((6, 3))
+    fw = np.empty(3)
+    u = np.empty(3)
+    um = np.empty(3)
+    innov = np.empty(3)
+    dx = np.empty(6)
+    ph = np.empty(6)
+    g = np.empty(6)
+    bias = np.empty(3)
+    for i in range(3):
+        F[i, 3 + i] = -dt
+        F[3 + i, 3 + i] = 1.0
+    for s in range(S):
+        R[:, :] = attitude0[s]
+        P[:, :] = P0[s]
+        fw[:] = f_world0[s]
+        bias[:] = 0.0
+        out[0, s] = R
+        for k in range(1, T):
+            _rotvec_matrix_into(rate_dt[k, s, 0] - dt * bias[0], rate_dt[k, s, 1] - dt * bias[1],
+                                rate_dt[k, s, 2] - dt * bias[2], turn)
+            for i in range(3):
+                for j in range(3):
+                    A[i, j] = R[i, 0] * turn[0, j] + R[i, 1] * turn[1, j] + R[i, 2] * turn[2, j]
+                    F[i, j] = turn[j, i]  # the error turns back by the step
+            # P = F P F^T + Q
+            for i in range(6):
+                for j in range(6):
+                    acc = 0.0
+                    for l in range(6):
+                        acc += F[i, l] * P[l, j]
+                    FP[i, j] = acc
+            for i in range(6):
+                for j in range(6):
+                    acc = 0.0
+                    for l in range(6):
+                        acc += FP[i, l] * F[j, l]
+                    P[i, j] = acc
+            for i in range(3):
+                P[i, i] += q_angle[k, s]
+                P[3 + i, 3 + i] += q_bias
+            # gravity: the averaged specific force's direction against predicted "up", sensor frame
+            for i in range(3):
+                fw[i] = keep * fw[i] + (A[i, 0] * accel_in[k, s, 0] + A[i, 1] * accel_in[k, s, 1]
+                                        + A[i, 2] * accel_in[k, s, 2])
+            norm = max(np.sqrt(fw[0] * fw[0] + fw[1] * fw[1] + fw[2] * fw[2]), 1e-9)
+            for i in range(3):
+                u[i] = A[2, i]
+                um[i] = (A[0, i] * fw[0] + A[1, i] * fw[1] + A[2, i] * fw[2]) / norm
+                innov[i] = um[i] - u[i]
+            K[0, 1], K[0, 2], K[1, 2] = -u[2], u[1], -u[0]
+            K[1, 0], K[2, 0], K[2, 1] = u[2], -u[1], u[0]
+            for i in range(6):
+                for j in range(3):
+                    PHt[i, j] = P[i, 0] * K[j, 0] + P[i, 1] * K[j, 1] + P[i, 2] * K[j, 2]
+            for i in range(3):
+                for j in range(3):
+                    C[i, j] = K[i, 0] * PHt[0, j] + K[i, 1] * PHt[1, j] + K[i, 2] * PHt[2, j]
+            # Huber weighting: an innovation beyond HUBER_K sigma (the limb's own acceleration, not
+            # gravity) counts with a proportionally larger noise, so it cannot pull far.
+            spread = np.sqrt(0.5 * (C[0, 0] + C[1, 1] + C[2, 2]) + r_up[k, s])
+            size = np.sqrt(innov[0] * innov[0] + innov[1] * innov[1] + innov[2] * innov[2])
+            r_eff = r_up[k, s] * max(1.0, size / (HUBER_K * spread))
+            for i in range(3):
+                C[i, i] += r_eff
+            Ci[0, 0] = C[1, 1] * C[2, 2] - C[1, 2] * C[2, 1]
+            Ci[0, 1] = C[0, 2] * C[2, 1] - C[0, 1] * C[2, 2]
+            Ci[0, 2] = C[0, 1] * C[1, 2] - C[0, 2] * C[1, 1]
+            Ci[1, 0] = C[1, 2] * C[2, 0] - C[1, 0] * C[2, 2]
+            Ci[1, 1] = C[0, 0] * C[2, 2] - C[0, 2] * C[2, 0]
+            Ci[1, 2] = C[0, 2] * C[1, 0] - C[0, 0] * C[1, 2]
+            Ci[2, 0] = C[1, 0] * C[2, 1] - C[1, 1] * C[2, 0]
+            Ci[2, 1] = C[0, 1] * C[2, 0] - C[0, 0] * C[2, 1]
+            Ci[2, 2] = C[0, 0] * C[1, 1] - C[0, 1] * C[1, 0]
+            det = C[0, 0] * Ci[0, 0] + C[0, 1] * Ci[1, 0] + C[0, 2] * Ci[2, 0]
+            for i in range(6):
+                for j in range(3):
+                    gain[i, j] = (PHt[i, 0] * Ci[0, j] + PHt[i, 1] * Ci[1, j] + PHt[i, 2] * Ci[2, j]) / det
+                dx[i] = gain[i, 0] * innov[0] + gain[i, 1] * innov[1] + gain[i, 2] * innov[2]
+            for i in range(6):
+                for j in range(6):
+                    P[i, j] -= gain[i, 0] * PHt[j, 0] + gain[i, 1] * PHt[j, 1] + gain[i, 2] * PHt[j, 2]
+            if use_mag:
+                # heading: the horizontal field's direction against north, a scalar on the error
+                # about world up (H = [up_sensor, 0]), taken after the gravity update (to first
+                # order: its innovation less H dx); the attitude correction is kept to that axis
+                # (Joseph form, valid for any gain, expanded with P symmetric) so the magnetometer
+                # never moves tilt.
+                mw0 = A[0, 0] * mag[k, s, 0] + A[0, 1] * mag[k, s, 1] + A[0, 2] * mag[k, s, 2]
+                mw1 = A[1, 0] * mag[k, s, 0] + A[1, 1] * mag[k, s, 1] + A[1, 2] * mag[k, s, 2]
+                off = north_rad - np.arctan2(mw1, mw0)
+                innov_h = np.arctan2(np.sin(off), np.cos(off)) - (u[0] * dx[0] + u[1] * dx[1] + u[2] * dx[2])
+                for i in range(6):
+                    ph[i] = P[i, 0] * u[0] + P[i, 1] * u[1] + P[i, 2] * u[2]
+                denom = u[0] * ph[0] + u[1] * ph[1] + u[2] * ph[2] + r_heading
+                for i in range(6):
+                    g[i] = ph[i] / denom
+                along = g[0] * u[0] + g[1] * u[1] + g[2] * u[2]
+                for i in range(3):
+                    g[i] = u[i] * along
+                for i in range(6):
+                    for j in range(6):
+                        P[i, j] += denom * g[i] * g[j] - g[i] * ph[j] - ph[i] * g[j]
+                    dx[i] += g[i] * innov_h
+            for i in range(3):
+                bias[i] += dx[3 + i]
+            for i in range(6):
+                for j in range(i + 1, 6):
+                    P[i, j] = P[j, i] = 0.5 * (P[i, j] + P[j, i])
+            _rotvec_matrix_into(dx[0], dx[1], dx[2], corr)
+            for i in range(3):
+                for j in range(3):
+                    R[i, j] = A[i, 0] * corr[0, j] + A[i, 1] * corr[1, j] + A[i, 2] * corr[2, j]
+            out[k, s] = R
 
 
 def orientation_filter(rate_radps: np.ndarray, accel_mps2: np.ndarray, mag_ut: np.ndarray | None, fps: float,
@@ -342,7 +493,6 @@ def orientation_filter(rate_radps: np.ndarray, accel_mps2: np.ndarray, mag_ut: n
     T, S, _ = rate_radps.shape
     dt = 1.0 / fps
     eye3 = np.eye(3)
-    up = np.array([0.0, 0.0, 1.0])
     # Everything that does not depend on the state, for all samples at once.
     w_norm = np.linalg.norm(rate_radps, axis=-1)
     # The sensor's recent activity: RMS of |f| off g over the last ACTIVITY_WINDOW_S and its change
@@ -367,70 +517,29 @@ def orientation_filter(rate_radps: np.ndarray, accel_mps2: np.ndarray, mag_ut: n
     if mag_ut is not None:
         horizontal_ut = np.linalg.norm(quat_rotate(q0, mag_ut[0])[:, :2], axis=-1).mean()
         r_heading = (p.mag_noise_ut_rthz * np.sqrt(fps) / max(horizontal_ut, 1e-6)) ** 2 + (p.filter_heading_sigma_deg * DEG) ** 2
-    h_mag = np.zeros((S, 6))
-    eye6 = np.eye(6)
     q = np.array(q0, float)
-    bias = np.zeros((S, 3))
     P = np.zeros((S, 6, 6))
     # The start is one still sample's triad: its tilt and heading errors.
     tilt0 = (p.accel_noise_mps2_rthz * np.sqrt(fps) + p.accel_bias_mps2) / GRAVITY_MPS2
     heading0 = np.sqrt(r_heading) if mag_ut is not None else 0.0
     P[:, :3, :3] = eye3 * (tilt0**2 + heading0**2 + arw**2 + 1e-14)
     P[:, 3:, 3:] = eye3 * bias_var0
-    F = np.zeros((S, 6, 6))
-    F[:, :3, 3:] = -dt * eye3
-    F[:, 3:, 3:] = eye3
-    H = np.zeros((S, 3, 6))
-    diag6, diag3 = np.arange(6), np.arange(3)
-    q_diag = np.zeros((S, 6))
-    q_diag[:, 3:] = q_bias
-    out = np.empty((T, S, 4))
+    # The sequential part runs compiled (_filter_kernel), one sensor after another: the attitude as a
+    # rotation matrix, quaternions once at the end. Every step turns by less than half a turn, so the
+    # quaternions are taken on q0's side all along (as composing the steps' quaternions would give).
+    attitude = quat_to_matrix(q)
+    out_matrix = np.empty((T, S, 3, 3))
+    def c_array(x):
+        return np.ascontiguousarray(x, dtype=np.float64)
+
+    f_world0 = np.einsum("sij,sj->si", attitude, accel_mps2[0])  # start of the running world-frame average
+    _filter_kernel(c_array(rate_radps * dt), c_array((1 - keep) * accel_mps2),
+                   np.zeros((1, S, 3)) if mag_ut is None else c_array(mag_ut), mag_ut is not None, f_world0,
+                   attitude, P, c_array(q_angle), float(q_bias), c_array(r_up),
+                   float(r_heading) if mag_ut is not None else 0.0, float(keep), float(dt), float(north_rad), out_matrix)
+    out = matrix_to_quat(out_matrix)
     out[0] = q
-    attitude = rot(q)  # the state as a scipy Rotation: composition and rotation in compiled code
-    f_world = attitude.apply(accel_mps2[0])  # running world-frame average of the specific force
-    for k in range(1, T):
-        turn = Rotation.from_rotvec((rate_radps[k] - bias) * dt)
-        attitude = attitude * turn
-        F[:, :3, :3] = turn.as_matrix().transpose(0, 2, 1)  # the error turns back by the step
-        P = F @ P @ F.transpose(0, 2, 1)
-        q_diag[:, :3] = q_angle[k][:, None]
-        P[:, diag6, diag6] += q_diag
-        # gravity: the averaged specific force's direction against predicted "up", sensor frame
-        f_world = keep * f_world + (1 - keep) * attitude.apply(accel_mps2[k])
-        up_meas = attitude.apply(f_world / np.maximum(np.linalg.norm(f_world, axis=1), 1e-9)[:, None], inverse=True)
-        up_pred = attitude.apply(up, inverse=True)
-        _skew_into(H, up_pred)
-        PHt = P @ H.transpose(0, 2, 1)
-        innov_cov = H @ PHt
-        innov = up_meas - up_pred
-        # Huber weighting: an innovation beyond HUBER_K sigma (the limb's own acceleration, not
-        # gravity) counts with a proportionally larger noise, so it cannot pull far.
-        spread = np.sqrt(0.5 * np.trace(innov_cov, axis1=1, axis2=2) + r_up[k])
-        r_eff = r_up[k] * np.maximum(1.0, np.linalg.norm(innov, axis=1) / (HUBER_K * spread))
-        innov_cov[:, diag3, diag3] += r_eff[:, None]
-        gain = np.linalg.solve(innov_cov, PHt.transpose(0, 2, 1)).transpose(0, 2, 1)
-        dx = np.einsum("sij,sj->si", gain, innov)
-        P = P - gain @ PHt.transpose(0, 2, 1)
-        if mag_ut is not None:
-            # heading: the horizontal field's direction against north, a scalar on the error about
-            # world up (H = [up_sensor, 0]), taken after the gravity update (to first order: its
-            # innovation less H dx); the attitude correction is kept to that axis (Joseph form,
-            # valid for any gain) so the magnetometer never moves tilt.
-            m_world = attitude.apply(mag_ut[k])
-            h_mag[:, :3] = up_pred
-            innov_h = np.angle(np.exp(1j * (north_rad - np.arctan2(m_world[:, 1], m_world[:, 0]))))
-            innov_h = innov_h - np.einsum("si,si->s", h_mag, dx)
-            ph = np.einsum("sij,sj->si", P, h_mag)
-            gain_h = ph / (np.einsum("si,si->s", h_mag, ph) + r_heading)[:, None]
-            gain_h[:, :3] = up_pred * np.einsum("si,si->s", gain_h[:, :3], up_pred)[:, None]
-            A = eye6 - gain_h[:, :, None] * h_mag[:, None, :]
-            P = A @ P @ A.transpose(0, 2, 1) + r_heading * gain_h[:, :, None] * gain_h[:, None, :]
-            dx = dx + gain_h * innov_h[:, None]
-        attitude = attitude * Rotation.from_rotvec(dx[:, :3])
-        bias = bias + dx[:, 3:]
-        P = 0.5 * (P + P.transpose(0, 2, 1))
-        out[k] = attitude.as_quat(scalar_first=True)
-    return out
+    return quat_continuous(out)
 
 
 def apply_imu_errors(ideal_accel: np.ndarray, ideal_gyro: np.ndarray, ideal_quat: np.ndarray,
