@@ -106,11 +106,11 @@ def run_steps(est: Estimator, rig, steps: list[Step]) -> list[Estimate]:
 
 
 def run_estimator(est: Estimator, recording) -> EstimateSequence:
-    """Run `est` over `recording.stream()` (reset, then one step per IMU sample) and stack its
-    estimates."""
+    """Run `est` over `recording.stream()` (or a CausalStream given directly): reset, then one
+    step per IMU sample; the estimates stacked."""
     if not isinstance(est, Estimator):
         raise ConfigError(f"run_estimator: give an estimator.interface.Estimator, not {type(est).__name__}")
-    stream = recording.stream()
+    stream = recording if isinstance(recording, CausalStream) else recording.stream()
     steps = causal_steps(stream)
     out = run_steps(est, stream.rig, steps)
     index = np.array([-1 if f is None else f.index for _, f in steps])

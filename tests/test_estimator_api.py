@@ -75,7 +75,7 @@ class PeeksAtFuture(RootOnly):
             if isinstance(steps, list) and steps and isinstance(steps[0], tuple):
                 k = next((i for i, s in enumerate(steps) if s[0] is imu), None)
                 if k is not None and k + 1 < len(steps):
-                    x = float(np.nan_to_num(steps[k + 1][0].free_accel_mps2).sum()) * 1e-3
+                    x = float(np.nan_to_num(steps[k + 1][0].free_accel_mps2, posinf=0.0, neginf=0.0).sum()) * 1e-3
                     return dataclasses.replace(e, root_pos_cam_m=e.root_pos_cam_m + x,
                                                joint_pos_cam_m=e.joint_pos_cam_m + x)
                 break

@@ -110,8 +110,9 @@ class KinematicChain:
     def hinge_angles_torch(self, local_rotmat: torch.Tensor) -> torch.Tensor:
         """(B, 24, 3, 3) local rotation matrices -> (B, 69) hinge angles (rad) in `hinge_angles`
         order, in torch (roma's intrinsic Euler decomposition, the same as scipy's `as_euler` with
-        upper-case axes), differentiable away from each joint's gimbal lock (middle angle +-90 deg,
-        which the orders keep outside the joints' ranges)."""
+        upper-case axes). Positions are exact for any rotation; gradients are exact away from each
+        joint's gimbal lock (middle angle +-90 deg: the orders put the smallest range in the middle,
+        so common poses stay far from it; a shoulder twisted by 90 deg reaches it)."""
         cols = [roma.rotmat_to_euler(JOINT_LIMITS[n].order, local_rotmat[:, j]) for j, n in enumerate(JOINT_NAMES) if j]
         return torch.cat(cols, dim=1)
 
