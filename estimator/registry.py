@@ -14,6 +14,7 @@ A name is registered once: registering it again raises ConfigError, as does an u
 from __future__ import annotations
 
 import difflib
+import inspect
 import re
 from dataclasses import dataclass
 from typing import Callable
@@ -72,6 +73,15 @@ def _entry(name: str) -> Entry:
 def make(name: str, **kwargs) -> Estimator:
     """A new estimator of the registered `name`, built with `kwargs`."""
     entry = _entry(name)
+    try:
+        signature = inspect.signature(entry.factory)
+    except (TypeError, ValueError):  # a builtin or C callable: no signature to check against
+        signature = None
+    if signature is not None:
+        try:
+            signature.bind(**kwargs)
+        except TypeError as exc:
+            raise ConfigError(f"estimator '{name}': {exc} (its settings: {', '.join(signature.parameters) or 'none'})") from None
     est = entry.factory(**kwargs)
     if not isinstance(est, Estimator):
         raise ConfigError(f"estimator '{name}': its factory returned a {type(est).__name__}, "

@@ -203,6 +203,8 @@ def test_registry_names_and_errors():
     assert "test_root_only_factory" not in names()
     with pytest.raises(ConfigError, match="imu_segments: upper_arm_toward_forearm"):
         make("imu_segments", upper_arm_toward_forearm=2.0)
+    with pytest.raises(ConfigError, match="estimator 'imu_segments': .*'arm_weight'.*its settings: upper_arm_toward_forearm"):
+        make("imu_segments", arm_weight=1.0)
 
 
 def test_run_estimator_passes_each_frame_at_its_delivery_step(recording):
