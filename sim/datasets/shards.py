@@ -264,9 +264,12 @@ class Shard:
     views. len() is the number of sessions."""
 
     def __init__(self, path: Path, sessions: list[dict], data: dict[str, np.ndarray],
-                 imu_offsets: np.ndarray, cam_offsets: np.ndarray) -> None:
+                 imu_offsets: np.ndarray, cam_offsets: np.ndarray, layout: dict | None = None) -> None:
         self.path, self.sessions, self.data = path, sessions, data
         self.imu_offsets, self.cam_offsets = imu_offsets, cam_offsets
+        # Memory-mapped shards: where each array lies in the file ({name: (byte offset, dtype, shape)}
+        # and the file size under "__size__"), so `map_shard_arrays` can map it again cheaply.
+        self.layout = layout
 
     def __len__(self) -> int:
         return len(self.sessions)
@@ -280,8 +283,33 @@ class Shard:
         return {name: self.data[name][slice(*bounds[spec.clock])] for name, spec in SHARD_ARRAYS.items()}
 
 
-def _mapped_entry(path: Path, fh, zi: zipfile.ZipInfo) -> np.ndarray:
-    """A stored zip entry's array as a read-only memory map of the file (no copy, no CRC check)."""
+def map_shard_arrays(path: str | os.PathLike, layout: dict) -> dict[str, np.ndarray]:
+    """The arrays of a shard read before with `read_shard(path, mmap=True)`, mapped again from its
+    `layout` without parsing the zip (one memory map, read-only views). DatasetError if the file's
+    size changed since."""
+    path = Path(path)
+    try:
+        size = path.stat().st_size
+    except OSError as exc:
+        raise DatasetError(f"shard '{path}': cannot be opened ({exc.strerror or exc})") from None
+    if size != layout["__size__"]:
+        raise DatasetError(f"shard '{path}': its size changed from {layout['__size__']} to {size} bytes "
+                           f"since it was first read (replaced or truncated)")
+    whole = np.memmap(path, dtype=np.uint8, mode="r")
+    return {name: _view(whole, *layout[name]) for name in SHARD_ARRAYS}
+
+
+def _view(whole: np.memmap, start: int, dtype: str, shape: tuple) -> np.ndarray:
+    dtype = np.dtype(dtype)
+    nbytes = int(np.prod(shape, dtype=np.int64)) * dtype.itemsize
+    if nbytes == 0:
+        return np.zeros(shape, dtype)
+    return whole[start:start + nbytes].view(dtype).reshape(shape)
+
+
+def _mapped_entry(path: Path, fh, zi: zipfile.ZipInfo) -> tuple[int, str, tuple]:
+    """Where a stored zip entry's array lies in the file: (byte offset, dtype, shape); checked
+    against the entry's size (the data are not read: no CRC check)."""
     if zi.compress_type != zipfile.ZIP_STORED:
         raise DatasetError(f"shard '{path}': entry {zi.filename} is compressed and cannot be memory-mapped")
     fh.seek(zi.header_offset)
@@ -299,9 +327,7 @@ def _mapped_entry(path: Path, fh, zi: zipfile.ZipInfo) -> np.ndarray:
     if fortran or data_start - start + nbytes != zi.file_size:
         raise DatasetError(f"shard '{path}': entry {zi.filename}: header says {shape} {dtype}, "
                            f"which does not fill the entry's {zi.file_size} bytes")
-    if nbytes == 0:
-        return np.zeros(shape, dtype)
-    return np.memmap(path, dtype=dtype, mode="r", offset=data_start, shape=shape)
+    return data_start, dtype.str, tuple(shape)
 
 
 def read_shard(path: str | os.PathLike, verify_sha256: str | None = None, mmap: bool = False) -> Shard:
@@ -331,10 +357,13 @@ def read_shard(path: str | os.PathLike, verify_sha256: str | None = None, mmap: 
                     p for p in (f"missing entries {', '.join(missing)}" if missing else "",
                                 f"unknown entries {', '.join(unknown)}" if unknown else "") if p))
             raw: dict[str, np.ndarray] = {}
+            layout: dict | None = {"__size__": path.stat().st_size} if mmap else None
+            whole = np.memmap(path, dtype=np.uint8, mode="r") if mmap else None  # one map for all entries
             for name in ENTRY_ORDER:
                 zi = infos[name + ".npy"]
                 if mmap and name in SHARD_ARRAYS:
-                    raw[name] = _mapped_entry(path, fh, zi)
+                    layout[name] = _mapped_entry(path, fh, zi)
+                    raw[name] = _view(whole, *layout[name])
                 else:
                     with zf.open(zi) as f:
                         raw[name] = npy_format.read_array(f, allow_pickle=False)
@@ -345,10 +374,10 @@ def read_shard(path: str | os.PathLike, verify_sha256: str | None = None, mmap: 
     except (zipfile.BadZipFile, zipfile.LargeZipFile, ValueError, OSError, EOFError, KeyError,
             struct.error, NotImplementedError) as exc:
         raise DatasetError(f"{where}: not a readable shard (truncated or corrupt: {exc})") from None
-    return _checked_shard(path, raw)
+    return _checked_shard(path, raw, layout)
 
 
-def _checked_shard(path: Path, raw: dict[str, np.ndarray]) -> Shard:
+def _checked_shard(path: Path, raw: dict[str, np.ndarray], layout: dict | None) -> Shard:
     where = f"shard '{path}'"
     version = raw[VERSION_ENTRY]
     if version.shape != () or version.dtype.kind not in "iu" or int(version) != SHARD_FORMAT_VERSION:
@@ -392,4 +421,4 @@ def _checked_shard(path: Path, raw: dict[str, np.ndarray]) -> Shard:
             raise DatasetError(f"{where}: entry {name} gives {np.diff(off).tolist()} frames per session, "
                                f"{SESSIONS_ENTRY} says {counts}")
         offsets[clock] = off
-    return Shard(path, sessions, data, offsets["imu"], offsets["cam"])
+    return Shard(path, sessions, data, offsets["imu"], offsets["cam"], layout)
