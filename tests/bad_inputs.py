@@ -344,6 +344,22 @@ def _pillar_cam(tmp):
     return _occluder_scene(tmp, "Pillar", camera_at=(4.0, 0.0, 1.2), center_xy=(4.1, 0.0), radius_m=0.3)
 
 
+def _dataset_spec(tmp: Path, text: str):
+    """Load a dataset spec written as `text` (YAML) in the scratch folder."""
+    from sim.datasets.spec import load_dataset_spec
+
+    path = tmp / "data.yaml"
+    path.write_text("version: 1\nsplits: {train: 1}\n" + text, encoding="utf-8")
+    return load_dataset_spec(path)
+
+
+def _noncommercial_clips(tmp: Path):
+    (tmp / "nc").mkdir(exist_ok=True)
+    (tmp / "nc" / "LICENSE").write_text("CC BY-NC 4.0 (Attribution-NonCommercial 4.0 International)\n")
+    (tmp / "nc" / "a.bvh").write_text("HIERARCHY\n")
+    return _dataset_spec(tmp, "motions: {sources: [{files: nc, split: train}]}\n")
+
+
 CASES: list[Case] = [
     # --- scene objects
     _c("box negative size", lambda t: _occluder_scene(t, "Box", center_m=(2, 2, 0.5), size_m=(-1, 0.3, 1)),
@@ -635,6 +651,21 @@ CASES: list[Case] = [
     # --- writers interrupted
     _c("video writer interrupted", _video_writer_interrupted, KeyboardInterrupt),
     _c("video writer given broken frames", _video_frames_broken, ConfigError, "video.mp4", "frame"),
+    # --- dataset specs
+    _c("dataset spec unknown key", lambda t: _dataset_spec(t, "cameras: {zoom: 2}\n"), ConfigError, "data.yaml",
+       "cameras.zoom", "unknown key"),
+    _c("dataset spec reversed range", lambda t: _dataset_spec(t, "cameras: {distance_m: [8, 3]}\n"), ConfigError,
+       "data.yaml", "cameras.distance_m", "reversed range"),
+    _c("dataset spec camera inside the person", lambda t: _dataset_spec(t, "cameras: {distance_m: [0.1, 2]}\n"),
+       ConfigError, "data.yaml", "cameras.distance_m", "below"),
+    _c("dataset spec camera below the floor", lambda t: _dataset_spec(t, "cameras: {pitch_deg: [-80, -60]}\n"),
+       ConfigError, "data.yaml", "cameras.pitch_deg", "min_height_m"),
+    _c("dataset spec weights sum to 0", lambda t: _dataset_spec(t, "sensors: {imu: {profile: {xsens: 0}}}\n"),
+       ConfigError, "data.yaml", "sensors.imu.profile", "sum to 0"),
+    _c("dataset spec missing motion folder", lambda t: _dataset_spec(t, "motions: {sources: [{files: gone}]}\n"),
+       ConfigError, "data.yaml", "motions.sources[0].files", "does not exist"),
+    _c("dataset spec CC BY-NC clip in train", _noncommercial_clips, ConfigError, "data.yaml", "a.bvh",
+       "non-commercial", "train"),
 ]
 
 

@@ -2,12 +2,13 @@
 # clips of ../shared/motions when that folder is present (optional: skipped when absent; the
 # non-commercial Bandai clips are never used for training here, see bandai_eval.yaml), under random
 # cameras placed as RobustCap's training places them, random subjects, occluders, light, magnetic
-# zones, sensor profiles and fault episodes. About 1 hour of train data (257 sessions of 8-20 s),
-# plus validation and test splits; 4 sessions (a few MB) per shard.
+# zones, sensor profiles and fault episodes. About 1 hour of train data (315 sessions of 8-20 s;
+# CMU clips are often shorter and are used whole), plus validation and test splits; 4 sessions
+# (a few MB) per shard.
 version: 1
 name: default
 seed: 2026
-splits: {train: 257, val: 26, test: 26}
+splits: {train: 315, val: 30, test: 30}
 sessions_per_shard: 4
 motions:
   session_s: [8, 20]
@@ -51,11 +52,11 @@ cameras:
   path_clearance_m: 1.0
   resolution: {"640x480": 2, "1280x720": 1}
   fov_deg: [50, 80]
-  distortion: {k1: [-0.1, 0.05], k2: [-0.02, 0.02]}
+  distortion: {k1: [-0.08, 0.05], k2: [0.0, 0.02]}  # mild; a lens that does not invert is refused
   fps: {30: 3, 60: 1}
   latency_s: [0.0, 0.05]
 scenes:
-  occluders: {count: [1, 7], between_probability: 0.5}
+  occluders: {count: [1, 7], between_probability: 0.25, width_m: [0.3, 1.0]}
   lights: {level: [0.5, 1.0]}
   magnetic_zones: {count: [0, 2]}
 sensors:

@@ -36,7 +36,7 @@ from sim.world.scene import Box, Light, MovingPanel, Pillar, Scene, Wall, occlud
 # ones are never renumbered, so adding one changes no other draws).
 COMPONENTS = {"motion": 0, "frame_range": 1, "body": 2, "camera": 3, "scene": 4, "sensors": 5, "faults": 6,
               "session_seed": 7}
-MIN_CLIP_S = 1.5  # shortest share of the session a clip that takes a duration gets
+MIN_CLIP_S = 3.0  # shortest share of the session a clip that takes a duration gets (a gait needs two steps)
 # Clips whose length is their own (transitions and jumps): they keep it.
 NATURAL_LENGTH = ("sit_down", "stand_up", "jump", "jump_forward")
 _CAMERA_TRIES = 20

@@ -712,6 +712,25 @@ def _check_spec(spec: DatasetSpec, where: str) -> None:
                 BodyShape(**{name: v})
             except ConfigError as exc:
                 raise _fail(where, f"subjects.{name}", str(exc)) from None
+    if cams.distortion is not None:  # the strongest lens at the widest view must still invert over the image
+        from itertools import product
+
+        from sim.world.camera import PinholeCamera
+
+        coeffs = [getattr(cams.distortion, k) for k in ("k1", "k2", "p1", "p2", "k3")]
+        tangential_k3 = tuple(max((d.low, d.high), key=abs) for d in coeffs[2:])
+        for resolution in cams.resolution.options():
+            width, height = parse_resolution(resolution)
+            # invertibility depends on the field of view and the aspect only: check a small image
+            shrink = min(1.0, 160.0 / max(width, height))
+            width, height = max(16, round(width * shrink)), max(16, round(height * shrink))
+            for k1, k2 in product(*[(d.low, d.high) for d in coeffs[:2]]):
+                lens = (k1, k2) + tangential_k3
+                try:
+                    _ = PinholeCamera(width=width, height=height, fov_deg=cams.fov_deg.high, distortion=lens).render_size
+                except ConfigError as exc:
+                    raise _fail(where, "cameras.distortion", f"at {resolution}, fov {cams.fov_deg.high:g} deg, "
+                                                             f"coefficients {lens}: {exc}") from None
     imu = spec.sensors.imu
     for name in imu.profile.options():  # the scaled profile must still be a valid one (Allan figures)
         for ns in {imu.noise_scale.low, imu.noise_scale.high}:
