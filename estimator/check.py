@@ -19,7 +19,8 @@ copies of the second one, and checks:
   sensor whose sample was dropped or not finite, and `camera_used` must be False on a frame whose
   confidences are all zero;
 - determinism: two fresh instances give the same outputs bit for bit (timings excepted), and an
-  instance reset after another recording gives them too;
+  instance reset after another recording gives them too; returned arrays do not change after
+  they are returned (no views of the estimator's state);
 - causality: outputs up to step k are unchanged when every input after k is changed;
 - no ground truth: while estimators run, `Recording`'s accessors (`__getitem__`, `observations`,
   `ground_truth`, `stream`) raise and are reported; estimators receive only stream items.
@@ -43,7 +44,7 @@ from sim.frames import quat_multiply, quat_rotate, quat_to_matrix
 from sim.recordings.stream import CameraFrame, ImuSample, RigInfo
 
 from estimator.interface import Diagnostics, Estimate, Estimator
-from estimator.run import Step, causal_steps, run_steps
+from estimator.run import Step, causal_steps
 
 WALK_S = 3.0
 CHECK_SEED = 20260
@@ -299,6 +300,24 @@ def _validate(case: str, steps: list[Step], out: list, problems: list[str]) -> d
 
 # ---- the check ---------------------------------------------------------------------------------------
 
+def _run(est: Estimator, rig: RigInfo, steps: list[Step]) -> list[tuple[object, dict | None]]:
+    """reset, then step through `steps`; each estimate with a copy of its arrays taken on return."""
+    est.reset(rig)
+    out = []
+    for imu, frame in steps:
+        e = est.step(imu, frame)
+        snap = {n: np.array(getattr(e, n), copy=True) for n in Estimate.SHAPES} if isinstance(e, Estimate) else None
+        out.append((e, snap))
+    return out
+
+
+def _changed_after_return(out: list[tuple[object, dict | None]]) -> int | None:
+    for k, (e, snap) in enumerate(out):
+        if snap is not None and any(not np.array_equal(getattr(e, n), v, equal_nan=True) for n, v in snap.items()):
+            return k
+    return None
+
+
 def _factory(factory) -> tuple[str, Callable[[], Estimator]]:
     if isinstance(factory, str):
         from estimator.registry import make
@@ -344,7 +363,11 @@ def check_estimator(factory: str | Callable[[], Estimator]) -> None:
                 failures.append(f"{case}: the factory returned a {type(est).__name__}, not an Estimator")
                 return None
             with _no_recording_access(violations):
-                return run_steps(est, rig, list(steps))
+                out = _run(est, rig, list(steps))
+            if (k := _changed_after_return(out)) is not None:
+                failures.append(f"{case}: the arrays of the estimate of step {k} changed after it was returned "
+                                "(return copies, not views of the estimator's state)")
+            return [e for e, _ in out]
         except EstimatorCheckError:
             return None
         except Exception as exc:  # noqa: BLE001 - every failure is reported, not raised one by one

@@ -136,6 +136,19 @@ class ForgetsReset(RootOnly):
         return dataclasses.replace(e, diagnostics=dataclasses.replace(e.diagnostics, extra={"count": self.count}))
 
 
+class ReturnsItsState(RootOnly):
+    """Returns a view of its own position buffer and moves it in place afterwards."""
+
+    def reset(self, rig):
+        super().reset(rig)
+        self.pos = np.array([0.0, 0.0, 3.0])
+
+    def step(self, imu, frame):
+        e = super().step(imu, frame)
+        self.pos += 1e-3
+        return dataclasses.replace(e, root_pos_cam_m=self.pos, joint_pos_cam_m=e.joint_pos_cam_m - e.root_pos_cam_m + self.pos)
+
+
 @pytest.fixture(scope="module")
 def recording():
     """2 s of walking, ideal IMUs and detector, camera at 30 fps with 50 ms latency and frame drops."""
@@ -165,6 +178,7 @@ def test_the_smallest_contract_keeping_estimator_passes():
     (DoesNotFlagHeld, "had a dropped or non-finite sample but imu_held does not flag them"),
     (ReadsGroundTruth, "Recording.__getitem__ was called while the estimator ran"),
     (ForgetsReset, "reset: an instance reset after another recording differs"),
+    (ReturnsItsState, "changed after it was returned"),
 ])
 def test_check_catches_estimators_that_break_the_contract(cls, match, recording):
     ReadsGroundTruth.recording = recording
