@@ -19,7 +19,7 @@ from sim.capture.session import default_scene, simulate
 from sim.capture.spec import MotionSpec, SessionSpec
 from sim.datasets.reader import WindowDataset, WindowStream, shard_files
 from sim.datasets.shards import session_arrays, session_info, shard_name, write_shard
-from sim.errors import DatasetError
+from sim.errors import ConfigError, DatasetError
 
 WINDOW = 40
 
@@ -162,6 +162,10 @@ def test_splits_manifests_and_checksums(dataset_dir, tmp_path):
         WindowDataset(copy, window_frames=WINDOW)
     with pytest.raises(DatasetError, match="no such file"):
         WindowDataset(tmp_path / "nowhere", window_frames=WINDOW)
+    with pytest.raises(ConfigError, match="split='valid'"):
+        WindowStream(root, split="valid")
+    with pytest.raises(ConfigError, match="stride=0"):
+        WindowDataset(root, window_frames=WINDOW, stride=0)
     fresh = tmp_path / "fresh"
     shutil.copytree(root, fresh)
     ds = WindowDataset(fresh, window_frames=WINDOW, max_open_shards=1)

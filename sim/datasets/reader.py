@@ -61,6 +61,10 @@ def shard_files(root_or_manifest, split: str | None = "train") -> list[ShardRef]
     manifest.json), a manifest.json, one shard .npz, or a list of shard paths (all of them: the
     readers then select sessions by the split in their info). Manifest shards with no file (every
     session failed) are left out. Order: the manifest's."""
+    from sim.datasets.spec import SPLITS
+
+    if split is not None and split not in SPLITS:
+        raise ConfigError(f"split={split!r}: use one of {', '.join(SPLITS)}, or None for every session")
     if isinstance(root_or_manifest, (list, tuple)):
         return [(Path(p), None) for p in root_or_manifest]
     path = Path(root_or_manifest)
@@ -208,12 +212,15 @@ def _constants(shard: Shard, i: int) -> dict[str, np.ndarray]:
 
 def _arrivals(a: dict[str, np.ndarray], t: np.ndarray, rate_hz: float) -> tuple[np.ndarray, np.ndarray]:
     """For IMU times `t` (one window): which frames have a valid camera frame arrive in
-    (t[j-1], t[j]] (t[-1] := t[0] - 1/rate), and the index of the latest such frame."""
-    valid = np.flatnonzero(a["cam_frame_valid"])
-    delivered = np.asarray(a["cam_delivered_s"])[valid]
+    (t[j-1], t[j]] (t[-1] := t[0] - 1/rate), and the index of the latest such frame. Only the
+    session's frames delivered within the window are looked at (delivery times never decrease)."""
     prev = np.empty_like(t)
     prev[0] = t[0] - 1.0 / rate_hz
     prev[1:] = t[:-1]
+    all_delivered = a["cam_delivered_s"]
+    first, end = (int(v) for v in np.searchsorted(all_delivered, [prev[0], t[-1]], side="right"))
+    valid = first + np.flatnonzero(a["cam_frame_valid"][first:end])
+    delivered = np.asarray(all_delivered[first:end])[valid - first]
     hi = np.searchsorted(delivered, t, side="right")
     lo = np.searchsorted(delivered, prev, side="right")
     arrived = hi > lo

@@ -187,7 +187,11 @@ def _checked_session(k: int, info, arrays, where: str) -> dict[str, np.ndarray]:
         raise DatasetError(f"{tag}: " + "; ".join(
             p for p in (f"missing arrays {', '.join(missing)}" if missing else "",
                         f"unknown arrays {', '.join(unknown)}" if unknown else "") if p))
-    length = {"imu": int(info["frames"]), "cam": int(info["camera_frames"])}
+    length = {key: info[key] for key in ("frames", "camera_frames")}
+    for key, n in length.items():
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+            raise DatasetError(f"{tag}: info {key}={n!r}: give the session's frame count (a whole number >= 1)")
+    length = {"imu": int(length["frames"]), "cam": int(length["camera_frames"])}
     out = {}
     for name, spec in SHARD_ARRAYS.items():
         a = np.asarray(arrays[name])
