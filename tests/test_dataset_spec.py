@@ -226,6 +226,9 @@ def test_motion_files_missing_empty_and_noncommercial(tmp_path):
     data["motions"]["sources"] = [{"files": "empty"}]
     with pytest.raises(ConfigError, match=r"sources\[0\]\.files: folder .* holds no motion clips"):
         load_dataset_spec(_write(tmp_path, data))
+    (tmp_path / "empty" / "clip.bvh").write_text("not a BVH")
+    with pytest.raises(ConfigError, match=r"sources\[0\]\.files: .* holds no readable motion clip"):
+        load_dataset_spec(_write(tmp_path, data))
     nc = tmp_path / "nc"
     (nc / "actor1").mkdir(parents=True)
     (nc / "LICENSE").write_text("Creative Commons CC BY-NC 4.0: Attribution-NonCommercial 4.0 International\n")

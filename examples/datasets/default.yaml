@@ -56,7 +56,7 @@ cameras:
   fps: {30: 3, 60: 1}
   latency_s: [0.0, 0.05]
 scenes:
-  occluders: {count: [1, 7], between_probability: 0.25, width_m: [0.3, 1.0]}
+  occluders: {count: [1, 7], between_probability: 0.4}
   lights: {level: [0.5, 1.0]}
   magnetic_zones: {count: [0, 2]}
 sensors:

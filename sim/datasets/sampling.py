@@ -154,8 +154,9 @@ def camera_placement(spec: DatasetSpec, split: str, index: int, motion: Motion) 
     if leaving:  # aim at where the subject is early on; a subject who travels walks out of the view
         u = float(leave.aim_fraction.draw(rng))
         centre = motion.root_pos_m[int(round(u * (motion.num_frames - 1))), :2]
-    else:
-        centre = 0.5 * (path.min(axis=0) + path.max(axis=0))
+    else:  # the point of the path nearest the middle of its extent: the subject passes through the view centre
+        middle = 0.5 * (path.min(axis=0) + path.max(axis=0))
+        centre = path[int(np.argmin(np.linalg.norm(path - middle, axis=1)))]
     heading = float(heading_of(motion.local_quats[0, 0]))
     aim_z = float(c.aim_height_m.draw(rng))
     distance = float(c.distance_m.draw(rng))

@@ -397,7 +397,8 @@ def parse_resolution(text: str, where: str = "resolution", path: str = "") -> tu
 @dataclass(frozen=True)
 class CamerasSpec:
     """One static camera per session, placed around the subject as RobustCap's training does
-    (FACTS.md section 1): it aims at `aim_height_m` above the centre of the subject's path, from
+    (FACTS.md section 1): it aims at `aim_height_m` above the point of the subject's path nearest the
+    middle of its extent (so the subject passes through the middle of the view), from
     `distance_m` away, at `yaw_deg` around the subject (0: in front of the subject's first heading,
     counter-clockwise seen from above), `pitch_deg` above the horizontal (+: looking down) and
     turned by `roll_deg` about its axis. Pitches that would put the camera below `min_height_m` are
@@ -628,6 +629,8 @@ class DatasetSpec:
             raise _fail(source, "version", f"{_describe(d.get('version'))}: this testbed reads dataset specs "
                                            f"of version {DATASET_SPEC_VERSION}")
         spec = read_section(cls, d, source, "")
+        _listing.cache_clear()  # a spec read now sees the motion folders as they are now
+        _licence_text.cache_clear()
         _check_spec(spec, source)
         return spec
 
@@ -772,7 +775,9 @@ def _root(source: FileSource) -> Path:
 
 @lru_cache(maxsize=64)
 def _listing(root: str) -> tuple[str, ...]:
-    """Motion files under `root` (a file: itself), as paths relative to the root folder, sorted."""
+    """Motion files under `root` (a file: itself), as paths relative to the root folder, sorted.
+    Cached (sampling asks per session; a large AMASS folder takes a while to walk), cleared when a
+    spec is read."""
     path = Path(root)
     if path.is_file():
         return (path.name,)
@@ -862,6 +867,10 @@ def _check_files(spec: DatasetSpec, source: FileSource, where: str, path: str) -
     files = _listing(str(root))
     if not files:
         raise _fail(where, f"{path}.files", f"folder '{root}' holds no motion clips (.bvh or .npz)")
+    folder = source_folder(source)
+    if not any(_looks_readable(folder / rel) for rel in files):
+        raise _fail(where, f"{path}.files", f"'{root}' holds no readable motion clip ({len(files)} .bvh/.npz "
+                                            f"files, none a readable BVH text or npz archive)")
     if source.allow_noncommercial_training or spec.allow_noncommercial_training:
         return
     for rel in source_clips(source, "train", spec.motions.split_fractions):
@@ -870,6 +879,18 @@ def _check_files(spec: DatasetSpec, source: FileSource, where: str, path: str) -
             raise _fail(where, path, f"'{rel}' is under a non-commercial licence ({origin}) and would be in the "
                                      f"train split; use it for val/test only (split: test) or say "
                                      f"allow_noncommercial_training: true explicitly")
+
+
+def _looks_readable(path: Path) -> bool:
+    """Whether a motion file opens and starts as its format does (BVH: "HIERARCHY"; npz: a zip)."""
+    try:
+        with open(path, "rb") as f:
+            head = f.read(64)
+    except OSError:
+        return False
+    if path.suffix.lower() == ".npz":
+        return head.startswith(b"PK")
+    return head.lstrip(b"\xef\xbb\xbf \t\r\n").upper().startswith(b"HIERARCHY")
 
 
 def load_dataset_spec(path: str | Path) -> DatasetSpec:
