@@ -328,21 +328,40 @@ def _factory(factory) -> tuple[str, Callable[[], Estimator]]:
     return getattr(factory, "__name__", repr(factory)), factory
 
 
+def _equal(x, y) -> bool:
+    """Bit-for-bit equality of two outputs (NaN equal to NaN: non-finite outputs are reported
+    once, by the finiteness check)."""
+    try:
+        x, y = np.asarray(x), np.asarray(y)
+        if x.dtype.kind in "fc" and y.dtype.kind in "fc":
+            return np.array_equal(x, y, equal_nan=True)
+        return np.array_equal(x, y)
+    except Exception:  # noqa: BLE001 - values that cannot be compared are not equal
+        return False
+
+
 def _same(a: list, b: list) -> str | None:
-    """Where two runs' estimates differ (timings excepted), or None."""
+    """Where two runs' estimates differ (timings excepted), or None. Estimates of the wrong type
+    are left to `_validate`."""
     for k, (x, y) in enumerate(zip(a, b)):
+        if not (isinstance(x, Estimate) and isinstance(y, Estimate)):
+            continue
         for name in ("time_s", *Estimate.SHAPES):
-            if not np.array_equal(getattr(x, name), getattr(y, name)):
+            if not _equal(getattr(x, name), getattr(y, name)):
                 return f"step {k}: {name}"
         dx, dy = x.diagnostics, y.diagnostics
+        if not (isinstance(dx, Diagnostics) and isinstance(dy, Diagnostics)):
+            continue
         for f in dataclasses.fields(Diagnostics):
             if f.name in ("step_time_s", "extra"):
                 continue
-            if not np.array_equal(getattr(dx, f.name), getattr(dy, f.name)):
+            if not _equal(getattr(dx, f.name), getattr(dy, f.name)):
                 return f"step {k}: diagnostics.{f.name}"
-        ex = {n: v for n, v in dx.extra.items() if not n.endswith("time_s")}
-        ey = {n: v for n, v in dy.extra.items() if not n.endswith("time_s")}
-        if ex.keys() != ey.keys() or any(not np.array_equal(ex[n], ey[n]) for n in ex):
+        if not (isinstance(dx.extra, dict) and isinstance(dy.extra, dict)):
+            continue
+        ex = {n: v for n, v in dx.extra.items() if not str(n).endswith("time_s")}
+        ey = {n: v for n, v in dy.extra.items() if not str(n).endswith("time_s")}
+        if ex.keys() != ey.keys() or any(not _equal(ex[n], ey[n]) for n in ex):
             return f"step {k}: diagnostics.extra"
     return None if len(a) == len(b) else "number of estimates"
 

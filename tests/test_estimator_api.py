@@ -136,6 +136,11 @@ class ForgetsReset(RootOnly):
         return dataclasses.replace(e, diagnostics=dataclasses.replace(e.diagnostics, extra={"count": self.count}))
 
 
+class ReturnsPlainDict(RootOnly):
+    def step(self, imu, frame):
+        return dataclasses.asdict(super().step(imu, frame))
+
+
 class ReturnsItsState(RootOnly):
     """Returns a view of its own position buffer and moves it in place afterwards."""
 
@@ -179,6 +184,7 @@ def test_the_smallest_contract_keeping_estimator_passes():
     (ReadsGroundTruth, "Recording.__getitem__ was called while the estimator ran"),
     (ForgetsReset, "reset: an instance reset after another recording differs"),
     (ReturnsItsState, "changed after it was returned"),
+    (ReturnsPlainDict, "step returned dict, not an Estimate"),
 ])
 def test_check_catches_estimators_that_break_the_contract(cls, match, recording):
     ReadsGroundTruth.recording = recording
