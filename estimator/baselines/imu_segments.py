@@ -48,6 +48,7 @@ DEFAULT_DEPTH_M = 3.0  # where the pelvis is assumed before the first confident 
 SIGMA_HOLD_S = 0.2  # a frame's mean confidence is reported this long after it arrived
 CONTACT_GYRO_HALF_RADPS = 2.0  # lower-leg rate at which contact probability is 0.5
 TRANSLATION_LANDMARKS = ("nose", "left_ear", "right_ear", "left_shoulder", "right_shoulder", "left_hip", "right_hip")
+_LOWER_LEGS = [anatomy.IMU_NAMES.index("left_lower_leg"), anatomy.IMU_NAMES.index("right_lower_leg")]
 SPINE_FRACTION = {"spine1": 0.2, "spine2": 0.4, "spine3": 0.6, "neck": 0.8}
 
 
@@ -179,6 +180,8 @@ class ImuSegments(Estimator):
         return t if np.isfinite(t).all() and t[2] > 0.3 else None
 
     def step(self, imu: ImuSample, frame: CameraFrame | None) -> Estimate:
+        if self._rig is None:
+            raise ConfigError("imu_segments: call reset(rig) before step")
         start = time.perf_counter()
         held = self._update_sensors(imu)
         g = self._globals()
@@ -197,7 +200,7 @@ class ImuSegments(Estimator):
             if t is not None:
                 self._root_pos, used = t, True
         sigma = self._sigma if imu.time_s - self._sigma_time <= SIGMA_HOLD_S else 0.0
-        contact = 1.0 / (1.0 + (self._gyro_norm[[2, 3]] / CONTACT_GYRO_HALF_RADPS) ** 4)
+        contact = 1.0 / (1.0 + (self._gyro_norm[_LOWER_LEGS] / CONTACT_GYRO_HALF_RADPS) ** 4)
         lq = local
         diag = Diagnostics(sigma=sigma, branch_weight_vision=1.0 if used else 0.0, contact_prob=contact,
                            imu_held=held, camera_used=used, step_time_s=time.perf_counter() - start)
