@@ -24,7 +24,7 @@ from sim.motions.procedural.library import make_clip, sequence
 from sim.recordings.recording import Recording
 from sim.world.scene import Box, MovingPanel, Scene
 from sim.capture.seeds import SEED_COMPONENTS, component_seed
-from sim.capture.session import SensorSetup, simulate
+from sim.capture.session import SensorSetup, simulate, simulate_spec
 from sim.body.skeleton import BodyShape
 from sim.capture.spec import MotionSpec, SessionSpec, load_spec
 
@@ -232,6 +232,22 @@ def test_second_camera_is_refused_by_name():
 def test_simulate_spec_refuses_a_setup_too():
     with pytest.raises(ConfigError, match="gives the sensors and the seed"):
         simulate(_spec(), SensorSetup(imu="ideal"))
+
+
+def test_simulate_spec_takes_the_motion_already_built():
+    """A caller that built the spec's motion (a dataset sampler) passes it in: the same recording;
+    a motion that is not the spec's is refused before anything is simulated."""
+    spec = _spec()
+    motion = spec.motion.build(spec.body)
+    _same_streams(simulate_spec(spec), simulate_spec(spec, motion=motion))
+    wrong = ((make_clip("walk", seed=3, duration_s=2.0, shape=spec.body), "not the spec's motion"),
+             (sequence("walk 2 s", seed=4, shape=spec.body), "not the spec's motion"),
+             (motion.resample(50.0), "50.0 Hz"), (sequence("walk 2 s", seed=3), "was made for"))
+    for other, problem in wrong:
+        with pytest.raises(ConfigError, match=problem):
+            simulate_spec(spec, motion=other)
+    with pytest.raises(ConfigError, match="not the spec's motion"):
+        simulate(spec, spec_motion=wrong[1][0])
 
 
 @pytest.mark.parametrize("path", SPECS, ids=[p.name for p in SPECS])

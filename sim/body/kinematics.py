@@ -17,32 +17,76 @@ CONTACT_HEIGHT_M = 0.05  # a sole point this close to the floor ...
 CONTACT_SPEED_MPS = 0.25  # ... and this slow is in contact (FACTS.md section 7)
 
 
-def forward_kinematics(skel: Skeleton, root_pos: np.ndarray, local_quats: np.ndarray
-                       ) -> tuple[np.ndarray, np.ndarray]:
-    """Global rotations (T, 24, 4) and joint positions (T, 24, 3) from a pose sequence."""
+def forward_kinematics(skel: Skeleton, root_pos: np.ndarray, local_quats: np.ndarray,
+                       joints: tuple[str, ...] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Global rotations (T, 24, 4) and joint positions (T, 24, 3) from a pose sequence. With
+    `joints` (names), only those and their ancestors are computed (the others are NaN): for
+    loops that look at one limb."""
     T = local_quats.shape[0]
     glob = np.empty((T, NUM_JOINTS, 4))
     pos = np.empty((T, NUM_JOINTS, 3))
     glob[:, 0] = local_quats[:, 0]
     pos[:, 0] = root_pos
+    needed = np.ones(NUM_JOINTS, bool)
+    if joints is not None:
+        needed[:] = False
+        for name in joints:
+            j = JOINT_INDEX[name]
+            while j >= 0:
+                needed[j] = True
+                j = PARENTS[j]
+        glob[:, ~needed] = np.nan
+        pos[:, ~needed] = np.nan
     for j in range(1, NUM_JOINTS):
+        if not needed[j]:
+            continue
         p = PARENTS[j]
         glob[:, j] = quat_multiply(glob[:, p], local_quats[:, j])
         pos[:, j] = pos[:, p] + quat_rotate(glob[:, p], skel.offsets_m[j])
     return glob, pos
 
 
+# Points per block of `attached_points` (frames x points): few enough that a block's working
+# arrays stay in cache (the replay's ~500 surface points over a whole chunk would not).
+_ATTACHED_BLOCK_POINTS = 8192
+
+
 def attached_points(global_quats: np.ndarray, joint_pos: np.ndarray, body_index: np.ndarray,
-                    local_offsets: np.ndarray) -> np.ndarray:
-    """World positions (T, P, 3) of points fixed to bodies (body index (P,), offsets (P, 3))."""
-    return joint_pos[:, body_index] + quat_rotate(global_quats[:, body_index], local_offsets)
+                    local_offsets: np.ndarray, dtype=float) -> np.ndarray:
+    """World positions (T, P, 3) of points fixed to bodies (body index (P,), offsets (P, 3)), as
+    `dtype`. The arithmetic is `quat_rotate`'s, term for term (so the same bits), written out per
+    component and run over blocks of frames: on the replay's surface points this is ~3x faster
+    than one pass over the whole (T, P) arrays."""
+    global_quats, joint_pos = np.asarray(global_quats, float), np.asarray(joint_pos, float)
+    body_index = np.asarray(body_index)
+    offsets = np.asarray(local_offsets, float)
+    lead = global_quats.shape[:-2]
+    q = global_quats.reshape(-1, *global_quats.shape[-2:])
+    pos = joint_pos.reshape(-1, *joint_pos.shape[-2:])
+    T, P = q.shape[0], len(body_index)
+    out = np.empty((T, P, 3), dtype)
+    vx, vy, vz = (np.ascontiguousarray(offsets[..., k]) for k in range(3))
+    step = max(_ATTACHED_BLOCK_POINTS // max(P, 1), 1)
+    for s in range(0, T, step):
+        e = min(s + step, T)
+        qb = q[s:e][:, body_index]
+        pb = pos[s:e][:, body_index]
+        w, ux, uy, uz = qb[..., 0], qb[..., 1], qb[..., 2], qb[..., 3]
+        tx = 2.0 * (uy * vz - uz * vy)  # t = 2 u x v; p + v + w t + u x t
+        ty = 2.0 * (uz * vx - ux * vz)
+        tz = 2.0 * (ux * vy - uy * vx)
+        block = out[s:e]
+        block[..., 0] = pb[..., 0] + (vx + w * tx + (uy * tz - uz * ty))
+        block[..., 1] = pb[..., 1] + (vy + w * ty + (uz * tx - ux * tz))
+        block[..., 2] = pb[..., 2] + (vz + w * tz + (ux * ty - uy * tx))
+    return out.reshape(*lead, P, 3)
 
 
-def foot_point_positions(skel: Skeleton, global_quats: np.ndarray, joint_pos: np.ndarray
-                         ) -> dict[str, np.ndarray]:
-    """World positions (T, 3) of each sole point of `anatomy.foot_points`."""
+def foot_point_positions(skel: Skeleton, global_quats: np.ndarray, joint_pos: np.ndarray,
+                         sides: tuple[str, ...] = ("l", "r")) -> dict[str, np.ndarray]:
+    """World positions (T, 3) of each sole point of `anatomy.foot_points` (of the feet `sides`)."""
     points = anatomy.foot_points(skel)
-    names = list(points)
+    names = [n for n in points if n.split("_")[0] in sides]
     bodies = np.array([JOINT_INDEX[points[n][0]] for n in names])
     offsets = np.stack([points[n][1] for n in names])
     world = attached_points(global_quats, joint_pos, bodies, offsets)

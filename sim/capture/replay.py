@@ -65,6 +65,34 @@ def finite_differences(model: mujoco.MjModel, qpos: np.ndarray, fps: float
     return qvel, qacc
 
 
+# The sensor types whose readings `_sensor_pass` gives exactly as `mj_inverse` does (none of them
+# reads contacts, actuators or constraint forces).
+_KINEMATIC_SENSORS = frozenset(int(t) for t in (mujoco.mjtSensor.mjSENS_ACCELEROMETER, mujoco.mjtSensor.mjSENS_GYRO,
+                                                mujoco.mjtSensor.mjSENS_FRAMEQUAT,
+                                                mujoco.mjtSensor.mjSENS_MAGNETOMETER))
+
+
+def _sensors_only(model: mujoco.MjModel) -> bool:
+    """Whether every sensor of `model` is one `_sensor_pass` evaluates."""
+    return set(model.sensor_type.tolist()) <= _KINEMATIC_SENSORS
+
+
+def _sensor_pass(model: mujoco.MjModel, data: mujoco.MjData) -> None:
+    """What the replay reads of `mj_inverse` (body and site poses, sensors at the given qpos, qvel,
+    qacc), without the inverse dynamics and collisions it does not use: positions, then
+    velocities, then accelerations (cacc from the given qacc by `mj_rnePostConstraint`, which
+    `mj_sensorAcc` runs when `flg_rnepost` is clear). Same numbers as `mj_inverse`, bit for bit
+    (tests/test_pipeline_speed_paths.py holds the two together), at
+    about a third of its cost."""
+    mujoco.mj_kinematics(model, data)
+    mujoco.mj_comPos(model, data)
+    mujoco.mj_sensorPos(model, data)
+    mujoco.mj_comVel(model, data)
+    mujoco.mj_sensorVel(model, data)
+    data.flg_rnepost = 0
+    mujoco.mj_sensorAcc(model, data)
+
+
 class Replayer:
     """Builds the world for one subject once and replays motions through it."""
 
@@ -120,15 +148,19 @@ class Replayer:
         xpos = np.empty((T, m.nbody, 3))
         xquat = np.empty((T, m.nbody, 4))
         site_xpos = np.empty((T, m.nsite, 3))
+        evaluate = _sensor_pass if _sensors_only(m) else mujoco.mj_inverse
+        # MuJoCo's array views are costly to fetch: fetch each once
+        d_qpos, d_qvel, d_qacc = d.qpos, d.qvel, d.qacc
+        d_sensordata, d_xpos, d_xquat, d_site_xpos = d.sensordata, d.xpos, d.xquat, d.site_xpos
         for k in range(T):
-            d.qpos[:] = qpos[k]
-            d.qvel[:] = qvel[k]
-            d.qacc[:] = qacc[k]
-            mujoco.mj_inverse(m, d)
-            sensordata[k] = d.sensordata
-            xpos[k] = d.xpos
-            xquat[k] = d.xquat
-            site_xpos[k] = d.site_xpos
+            d_qpos[:] = qpos[k]
+            d_qvel[:] = qvel[k]
+            d_qacc[:] = qacc[k]
+            evaluate(m, d)
+            sensordata[k] = d_sensordata
+            xpos[k] = d_xpos
+            xquat[k] = d_xquat
+            site_xpos[k] = d_site_xpos
         return self._assemble(motion, lo, hi, qpos, qvel, qacc, sensordata, xpos, xquat, site_xpos)
 
     def _sensor(self, sensordata: np.ndarray, kind: str) -> np.ndarray:
@@ -144,7 +176,8 @@ class Replayer:
         accel = self._sensor(sensordata, "accelerometer")
         quat_ideal = self._sensor(sensordata, "framequat")
         free_accel = quat_rotate(quat_ideal, accel) + GRAVITY_VECTOR_MPS2
-        surface = attached_points(joint_quat, joint_pos, self._surface_bodies, self._surface_offsets)
+        surface = attached_points(joint_quat, joint_pos, self._surface_bodies, self._surface_offsets,
+                                  dtype=np.float32)  # stored as float32: cast block by block
         return {
             "time_s": np.arange(lo, hi) / motion.fps,
             "imu_accel_ideal_mps2": accel,
@@ -160,7 +193,7 @@ class Replayer:
             "gt_joint_pos_m": joint_pos,
             "gt_foot_contact": foot_contacts(skel, joint_quat, joint_pos, motion.fps),
             "gt_landmark_pos_m": site_xpos[:, h.landmark_site_ids],
-            "gt_surface_pos_m": surface.astype(np.float32),
+            "gt_surface_pos_m": surface,
             "gt_imu_pos_m": site_xpos[:, h.imu_site_ids],
             "gt_qpos": qpos,
             "gt_qvel": qvel,

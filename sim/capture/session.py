@@ -36,7 +36,7 @@ from sim.capture.replay import CHUNK_FRAMES, Replayer
 from sim.capture.seeds import component_seed, component_sequence
 from sim.capture.spec import SessionSpec
 from sim.world.scene import (CAMERA_CLEARANCE_M, MovingPanel, RayShading, Scene, SceneModel, build_scene,
-                       occluder_around)
+                       build_scene_cached, occluder_around)
 from sim.body.skeleton import Skeleton
 from sim.sensors.labels import DARK_BELOW, FACE, OUT_OF_VIEW, PHASES, VISIBLE, head_in_sight
 from sim.sensors.visibility import RayVisibility, RenderVisibility, brightness
@@ -116,9 +116,11 @@ def _check(setup: SensorSetup, motion: Motion, seed: int = 0) -> None:
 
 
 def simulate(motion: Motion | SessionSpec, setup: SensorSetup = SensorSetup(), seed: int = 0,
-             video_path: str | None = None, out_path: str | os.PathLike | None = None) -> Recording:
+             video_path: str | None = None, out_path: str | os.PathLike | None = None,
+             spec_motion: Motion | None = None) -> Recording:
     """One session: `simulate(motion, setup, seed)`, or `simulate(spec)` with a SessionSpec (which
-    gives the sensors and the seed itself, and is stored in meta["spec"]; see `simulate_spec`).
+    gives the sensors and the seed itself, and is stored in meta["spec"]; see `simulate_spec`,
+    which `spec_motion` is passed to as its `motion`).
 
     Held in memory by default. With `out_path` (.npz) the session is streamed to that file as it is
     simulated (ground truth in chunks of `REPLAY_CHUNK_FRAMES`, the video frame by frame), so its
@@ -128,7 +130,9 @@ def simulate(motion: Motion | SessionSpec, setup: SensorSetup = SensorSetup(), s
         if setup != SensorSetup() or seed != 0:
             raise ConfigError("simulate(spec): a SessionSpec gives the sensors and the seed itself; "
                               "pass no setup or seed with it")
-        return simulate_spec(motion, video_path, out_path)
+        return simulate_spec(motion, video_path, out_path, motion=spec_motion)
+    if spec_motion is not None:
+        raise ConfigError("simulate(motion, ...): spec_motion goes with a SessionSpec only")
     return _session(motion, setup, seed, video_path, out_path)
 
 
@@ -143,7 +147,7 @@ def _session(motion: Motion, setup: SensorSetup, seed: int, video_path: str | No
     _check(setup, motion, seed)
     scene = setup.scene
     camera = scene.cameras[0]
-    sm = build_scene(scene, Skeleton(motion.shape))
+    sm = build_scene_cached(scene, Skeleton(motion.shape), build_scene)  # a copy: straps and lights change it
     straps = check_straps(setup.straps)
     place_straps(sm.model, sm.humanoid.imu_site_ids, sm.humanoid.skeleton, straps)
     replayer = Replayer(sm.humanoid)
@@ -223,20 +227,61 @@ def _imu_stage(sm: SceneModel, scene: Scene, setup: SensorSetup, seed: int, moti
 
 
 def simulate_spec(spec: SessionSpec, video_path: str | None = None,
-                  out_path: str | os.PathLike | None = None) -> Recording:
+                  out_path: str | os.PathLike | None = None, motion: Motion | None = None) -> Recording:
     """The session `spec` describes, with the spec stored in meta["spec"] (its scene resolved, every
     parameter written out), so that `simulate(SessionSpec.from_dict(rec.meta["spec"]))` makes the
     same recording again. It runs from the spec's JSON form, so numbers have their field types
-    whether the spec was built in Python or read from a file. `out_path`: see `simulate`."""
+    whether the spec was built in Python or read from a file. `out_path`: see `simulate`.
+
+    `motion`: the spec's motion, already built by the caller (a dataset sampler builds it to aim
+    its camera), so it is not built twice. It must be `spec.motion.build(spec.body)` exactly; what
+    can be checked without building it again is (`_check_spec_motion`): rate, body shape, where
+    it came from (clip sequence and seed, or file) and, for a cut motion, its length; a motion
+    that fails is refused with a ConfigError."""
     if not isinstance(spec, SessionSpec):
         raise ConfigError(f"simulate_spec: give a sim.capture.spec.SessionSpec, not {type(spec).__name__}")
     spec = SessionSpec.from_dict(spec.to_dict())
-    motion = spec.motion.build(spec.body)
+    if motion is None:
+        motion = spec.motion.build(spec.body)
+    else:
+        _check_spec_motion(spec, motion)
     if spec.scene is None:
         spec = SessionSpec.from_dict(replace(spec, scene=default_scene(motion)).to_dict())
     setup = SensorSetup(scene=spec.scene, imu=spec.imu, imu_mode=spec.imu_mode, use_magnetometer=spec.use_magnetometer,
                         detector=spec.detector, visibility=spec.visibility, faults=spec.faults, straps=spec.straps)
     return _session(motion, setup, spec.seed, video_path, out_path, {"spec": spec.to_dict()})
+
+
+def _check_spec_motion(spec: SessionSpec, motion: Motion) -> None:
+    """Refuse a `motion` given to `simulate_spec` that is not its spec's motion, as far as that is
+    seen without building it: its rate, body, provenance (`Motion.source`: the procedural
+    sequence and seed, or the file) and, for a motion cut at end_s, its length."""
+    want = spec.motion
+    where = "simulate_spec(motion=...)"
+    if not isinstance(motion, Motion):
+        raise ConfigError(f"{where}: give a sim.motions.motion.Motion, not {type(motion).__name__}")
+    if abs(motion.fps - want.fps) > 1e-9:
+        raise ConfigError(f"{where}: motion '{motion.name}' is at {motion.fps} Hz, spec motion.fps is {want.fps}; "
+                          f"give spec.motion.build(spec.body)")
+    if motion.shape != spec.body:
+        raise ConfigError(f"{where}: motion '{motion.name}' was made for {motion.shape}, spec body is {spec.body}")
+    source = motion.source or {}
+    if want.procedural is not None:
+        from sim.motions.procedural.library import parse_sequence
+
+        plan = [{"clip": n, "duration_s": d} for n, d in parse_sequence(want.procedural)]
+        if source.get("kind") != "procedural" or source.get("sequence") != plan or source.get("seed") != want.seed:
+            raise ConfigError(f"{where}: motion '{motion.name}' (source {source.get('kind')}, seed "
+                              f"{source.get('seed')}) is not the spec's motion (procedural '{want.procedural}', "
+                              f"seed {want.seed}); give spec.motion.build(spec.body)")
+    elif os.path.abspath(str(source.get("file", ""))) != os.path.abspath(want.file):
+        raise ConfigError(f"{where}: motion '{motion.name}' comes from file '{source.get('file')}', the spec's "
+                          f"motion.file is '{want.file}'; give spec.motion.build(spec.body)")
+    if want.end_s is not None:
+        span_s = (motion.num_frames - 1) / motion.fps
+        if span_s > want.end_s - want.start_s + 1.5 / want.fps:
+            raise ConfigError(f"{where}: motion '{motion.name}' lasts {span_s:.3f} s, longer than the spec's cut "
+                              f"[{want.start_s}, {want.end_s}] s; give spec.motion.build(spec.body)")
 
 
 def _calibration(camera: PinholeCamera, imu) -> np.ndarray:
@@ -283,14 +328,14 @@ def _camera(sm: SceneModel, camera: PinholeCamera, motion: Motion, ideal: dict, 
     h = sm.humanoid
     data = mujoco.MjData(sm.model)
     panels = [o for o in sm.scene.occluders if isinstance(o, MovingPanel)]
+    panel_at = {}
+    for p, u in panel_shift.items():
+        scheduled = panels[p].position_at(exposure)
+        panel_at[p] = scheduled + u[:, None] * (np.asarray(panels[p].end_m) - scheduled)
+    mocap_pos, light_levels = sm.schedule(exposure, panel_at, light_scale)  # panels and lights, all exposures
 
-    def pose(i: int, qpos: np.ndarray) -> None:
-        t = exposure[i]
-        panel_at = {}
-        for p, u in panel_shift.items():
-            scheduled = panels[p].position_at(np.array(t))
-            panel_at[p] = scheduled + u[i] * (np.asarray(panels[p].end_m) - scheduled)
-        sm.pose(data, qpos, t, panel_positions=panel_at, light_scale=light_scale[i])
+    def pose(i: int, qpos: np.ndarray, lights: bool = True) -> None:
+        sm.pose_scheduled(data, qpos, mocap_pos[i], light_levels[i] if lights else None)
 
     ray = RayVisibility(sm, camera) if setup.visibility == "ray" else None
     shading = RayShading(sm, camera) if setup.visibility == "ray" else None
@@ -301,20 +346,19 @@ def _camera(sm: SceneModel, camera: PinholeCamera, motion: Motion, ideal: dict, 
     bright = np.zeros(F)
     try:
         for i0, qpos in _exposure_qpos(h, motion, exposure):
+            if ray is not None:
+                _ray_chunk(sm, camera, ray, shading, pose, i0, qpos, light_levels, data,
+                           true_px, status, scene_occluded, bright)
+                continue
             for j in range(len(qpos)):
                 i = i0 + j
                 pose(i, qpos[j])
                 lm = data.site_xpos[h.landmark_site_ids].copy()
                 uv, _ = camera.project(lm)
                 true_px[i] = uv
-                status[i], scene_occluded[i] = (ray if ray is not None else renderer).classify(data, lm)
+                status[i], scene_occluded[i] = renderer.classify(data, lm)
                 inside = status[i] != OUT_OF_VIEW
-                if setup.visibility == "render":  # brightness measured from the rendered frame
-                    bright[i] = brightness(renderer.rgb(data), uv[inside] if inside.any() else None)
-                else:  # the same box's luminance by ray casting, lit the way the renderer lights it (below)
-                    shading.cast(data, uv[inside] if inside.any() else None)
-        if shading is not None:
-            bright = shading.shade()
+                bright[i] = brightness(renderer.rgb(data), uv[inside] if inside.any() else None)
         facing_away = _facing_away(camera, ideal, frame_of)
         det = detect(true_px, status, facing_away, bright, camera.fps, (camera.width, camera.height),
                      setup.detector, seed=component_seed(seed, "detector"),
@@ -340,6 +384,40 @@ def _camera(sm: SceneModel, camera: PinholeCamera, motion: Motion, ideal: dict, 
         "cam_true_px": true_px, "cam_landmark_status": status, "cam_phase": phase, "cam_brightness": bright,
         "cam_swapped": det.swapped & valid,
     }
+
+
+def _ray_chunk(sm: SceneModel, camera: PinholeCamera, ray: RayVisibility, shading: RayShading, pose, i0: int,
+               qpos: np.ndarray, light_levels: np.ndarray, data: mujoco.MjData, true_px: np.ndarray,
+               status: np.ndarray, scene_occluded: np.ndarray, bright: np.ndarray) -> None:
+    """The ray-cast camera streams of exposures i0.. (one `_exposure_qpos` chunk), written into
+    the session's arrays. Only posing and casting run per exposure (the lights' levels go to the
+    shading directly, so the model's lights are left as they are), in two sweeps: the first
+    poses each exposure and reads its landmarks, then projections, ray directions and boxes are
+    computed for the whole chunk; the second poses again and casts; classification and shading
+    run on the whole chunk. The same numbers as `classify` and `cast` one exposure at a time."""
+    n = len(qpos)
+    at = slice(i0, i0 + n)
+    landmark_ids, head_geom = sm.humanoid.landmark_site_ids, ray.person.head_geom
+    site_xpos, geom_xpos = data.site_xpos, data.geom_xpos  # MuJoCo's array views are costly to fetch
+    landmarks = np.empty((n, NUM_LANDMARKS, 3))
+    head = np.empty((n, 3))
+    for j in range(n):
+        pose(i0 + j, qpos[j], lights=False)
+        landmarks[j] = site_xpos[landmark_ids]
+        head[j] = geom_xpos[head_geom]
+    uv, depth = camera.project(landmarks)
+    true_px[at] = uv
+    unit, length = ray.rays(landmarks)
+    rays = shading.box_rays(uv, camera.in_image(uv, depth))
+    ids, dist = np.empty((n, NUM_LANDMARKS), np.int32), np.empty((n, NUM_LANDMARKS))
+    shade_ids, shade_dist = np.empty(rays.shape[:2], np.int32), np.empty(rays.shape[:2])
+    normal = np.empty((n, rays.shape[1] * 3))
+    for j in range(n):
+        pose(i0 + j, qpos[j], lights=False)
+        ray.cast_into(data, unit[j], length[j], ids[j], dist[j])
+        shading.cast_into(data, rays[j], shade_ids[j], shade_dist[j], normal[j])
+    status[at], scene_occluded[at] = ray.classify_cast(landmarks, head, uv, depth, length, ids, dist)
+    bright[at] = shading.shade_cast(rays, shade_ids, shade_dist, normal.reshape(rays.shape), light_levels[at])
 
 
 def _exposure_qpos(h, motion: Motion, exposure: np.ndarray) -> Iterator[tuple[int, np.ndarray]]:

@@ -56,9 +56,13 @@ class _Person:
         """(33,) True for face landmarks on the far side of the head from the camera: the outward
         direction (head geom centre -> landmark) points away from the camera (a back-face test,
         exact for a convex head)."""
-        out = np.zeros(len(landmarks_w), bool)
-        normal = landmarks_w[FACE] - data.geom_xpos[self.head_geom]
-        out[FACE] = np.einsum("ij,ij->i", normal, self.eye - landmarks_w[FACE]) < 0
+        return self.face_turned_away_at(data.geom_xpos[self.head_geom], landmarks_w)
+
+    def face_turned_away_at(self, head_w: np.ndarray, landmarks_w: np.ndarray) -> np.ndarray:
+        """`face_turned_away` from the head geom's centre (..., 3) and landmarks (..., 33, 3)."""
+        out = np.zeros(landmarks_w.shape[:-1], bool)
+        normal = landmarks_w[..., FACE, :] - head_w[..., None, :]
+        out[..., FACE] = np.einsum("...ij,...ij->...i", normal, self.eye - landmarks_w[..., FACE, :]) < 0
         return out
 
 
@@ -92,6 +96,35 @@ class RayVisibility:
         own = (hit_body[:, None] == self.owners).any(axis=1)
         clear = (self._ids < 0) | (self._dist >= length - 1e-3)
         seen = (own | clear) & ~self.person.face_turned_away(data, landmarks_w)
+        status = np.where(inside, np.where(seen, VISIBLE, OCCLUDED), OUT_OF_VIEW).astype(np.int8)
+        by_scene = inside & ~clear & (hit_body >= 0) & ~self.person.is_person[hit_body]
+        return status, by_scene
+
+
+    def rays(self, landmarks_w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(unit directions (..., 33, 3), distances (..., 33)) from the camera to landmarks, for
+        `cast_into` (frames batched; `classify` computes the same one frame at a time)."""
+        vec = landmarks_w - np.asarray(self.camera.position_m, float)
+        length = np.linalg.norm(vec, axis=-1)
+        return vec / length[..., None], length
+
+    def cast_into(self, data: mujoco.MjData, unit: np.ndarray, length: np.ndarray, ids: np.ndarray,
+                  dist: np.ndarray) -> None:
+        """Cast one frame's landmark rays (`rays`) into the given rows (ids (33,) int32, dist
+        (33,)), for `classify_cast`."""
+        mujoco.mj_multiRay(self.sm.model, data, np.asarray(self.camera.position_m, float), unit.ravel(), None, 1,
+                           -1, ids, dist, None, len(unit), float(length.max() + 1.0))
+
+    def classify_cast(self, landmarks_w: np.ndarray, head_w: np.ndarray, uv: np.ndarray, depth: np.ndarray,
+                      length: np.ndarray, ids: np.ndarray, dist: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """`classify` of many frames at once from their casts (`cast_into`): landmarks (F, 33, 3),
+        the head geom's centre (F, 3), their pixels and depths (`camera.project`), ray lengths,
+        hit geoms and distances (F, 33). Same result as `classify` frame by frame."""
+        inside = self.camera.in_image(uv, depth)
+        hit_body = np.where(ids >= 0, self._geom_body[np.maximum(ids, 0)], -1)
+        own = (hit_body[..., None] == self.owners).any(axis=-1)
+        clear = (ids < 0) | (dist >= length - 1e-3)
+        seen = (own | clear) & ~self.person.face_turned_away_at(head_w, landmarks_w)
         status = np.where(inside, np.where(seen, VISIBLE, OCCLUDED), OUT_OF_VIEW).astype(np.int8)
         by_scene = inside & ~clear & (hit_body >= 0) & ~self.person.is_person[hit_body]
         return status, by_scene

@@ -8,7 +8,9 @@ need. Shadows are off (they dominate software-rendering cost).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import copy
+from collections import OrderedDict
+from dataclasses import dataclass, replace
 
 import mujoco
 import numpy as np
@@ -248,6 +250,37 @@ class SceneModel:
         mujoco.mj_kinematics(self.model, data)
         mujoco.mj_camlight(self.model, data)
 
+    def schedule(self, times_s: np.ndarray, panel_positions: dict[int, np.ndarray] | None = None,
+                 light_scale: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """What `pose` sets besides the body, at many times at once: (mocap positions (F, panels,
+        3), light levels (F, lights)); `panel_positions` by panel index (F, 3) and `light_scale`
+        (F,) as in `pose`. Same numbers as `pose` computes one time at a time."""
+        t = np.asarray(times_s, float)
+        panels = [o for o in self.scene.occluders if isinstance(o, MovingPanel)]
+        placed = panel_positions or {}
+        mocap = np.empty((len(t), len(panels), 3))
+        for k, panel in enumerate(panels):
+            mocap[:, k] = placed[k] if k in placed else panel.position_at(t)
+        levels = np.empty((len(t), len(self.scene.lights)))
+        for k, light in enumerate(self.scene.lights):
+            levels[:, k] = light.level_at(t) * (1.0 if light_scale is None else light_scale)
+        return mocap, levels
+
+    def pose_scheduled(self, data: mujoco.MjData, qpos: np.ndarray, mocap_pos: np.ndarray,
+                       light_levels: np.ndarray | None) -> None:
+        """`pose` from one row of `schedule`: the per-frame path of long camera loops.
+        `light_levels` None leaves the lights' intensities as they are (ray casting does not see
+        them; `RayShading.shade_cast` takes the levels itself)."""
+        model = self.humanoid.model
+        data.qpos[:] = qpos
+        if len(self.panel_mocap_ids):
+            data.mocap_pos[self.panel_mocap_ids] = mocap_pos
+        if light_levels is not None and len(self.light_ids):
+            model.light_diffuse[self.light_ids] = self.light_diffuse * light_levels[:, None]
+            model.light_ambient[self.light_ids] = self.light_ambient * light_levels[:, None]
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_camlight(model, data)
+
     def dim_light(self, k: int, level: float) -> None:
         """Set light k to `level` (0..1) of its full intensity."""
         lid = self.light_ids[k]
@@ -315,6 +348,41 @@ class RayShading:
                            self._origin + rays * self._dist[:, None] if len(self._local) else None,
                            self._ambient[self._lights].copy(), self._diffuse[self._lights].copy()))
 
+    def box_rays(self, uv: np.ndarray, inside: np.ndarray) -> np.ndarray:
+        """(F, R, 3) the rays `cast` sends for F frames at once: over the box around the pixels
+        `uv` (F, N, 2) that are `inside` (F, N) the image, or the whole image where none is."""
+        seen = inside.any(axis=1)
+        umin = np.where(inside[..., None], uv, np.inf).min(axis=1)
+        umax = np.where(inside[..., None], uv, -np.inf).max(axis=1)
+        lo = np.minimum(np.maximum(np.floor(umin), 0), self._size - 1)
+        hi = np.maximum(lo + 1, np.minimum(np.ceil(umax) + 1, self._size))
+        lo[~seen], hi[~seen] = 0.0, self._size
+        pixels = lo[:, None] - 0.5 + self._unit_grid[None] * (hi - lo)[:, None]
+        return self.camera.pixel_rays_w(pixels.reshape(-1, 2)).reshape(len(uv), -1, 3)
+
+    def cast_into(self, data: mujoco.MjData, rays: np.ndarray, ids: np.ndarray, dist: np.ndarray,
+                  normal: np.ndarray) -> None:
+        """Cast one frame's `rays` (R, 3) into the given rows (ids (R,) int32, dist (R,), normal
+        (3R,)), for `shade_cast`; the batched form of `cast`."""
+        mujoco.mj_multiRay(self.sm.model, data, self._origin, rays.ravel(), None, 1, -1, ids, dist, normal,
+                           len(rays), 1e3)
+        if data is not self._data:
+            self._data, self._xdir, self._xpos = data, data.light_xdir, data.light_xpos
+
+    def shade_cast(self, rays: np.ndarray, ids: np.ndarray, dist: np.ndarray, normal: np.ndarray,
+                   light_levels: np.ndarray) -> np.ndarray:
+        """(F,) mean luminance of frames cast by `cast_into` (rays (F, R, 3), ids (F, R), dist
+        (F, R), normal (F, R, 3)), the scene's lights at `light_levels` (F, lights) of full (the
+        levels `SceneModel.schedule` gives)."""
+        active = np.array([int(np.flatnonzero(self.sm.light_ids == lid)[0]) for lid in self._lights], int)
+        levels = light_levels[:, active, None]
+        # as the session's `SceneModel.pose` dimmed them (a float64 level times the float32 colour,
+        # stored in the model's float32)
+        ambient = (self.sm.light_ambient[active] * levels).astype(self._ambient.dtype)
+        diffuse = (self.sm.light_diffuse[active] * levels).astype(self._diffuse.dtype)
+        points = self._origin + rays * dist[..., None] if len(self._local) else None
+        return self._shade(ids, normal, points, ambient, diffuse)
+
     def shade(self) -> np.ndarray:
         """(frames,) mean luminance 0..1 of the frames cast since the last call."""
         if not self._kept:
@@ -323,6 +391,10 @@ class RayShading:
         self._kept = []
         ids, normal = np.stack(ids), np.stack(normal)  # (F, R), (F, R, 3)
         ambient, diffuse = np.stack(ambient), np.stack(diffuse)  # (F, L, 3) as dimmed at each frame
+        return self._shade(ids, normal, None if points[0] is None else np.stack(points), ambient, diffuse)
+
+    def _shade(self, ids: np.ndarray, normal: np.ndarray, points: np.ndarray | None, ambient: np.ndarray,
+               diffuse: np.ndarray) -> np.ndarray:
         lights = self._lights
         light = np.zeros(normal.shape)
         for k, lid in enumerate(lights):
@@ -331,7 +403,7 @@ class RayShading:
                 spot = np.ones(ids.shape)
             else:  # point and spot lights: attenuated with distance, spots within their cone
                 m = self.sm.model
-                to_light = self._xpos[lid] - np.stack(points)
+                to_light = self._xpos[lid] - points
                 dist = np.linalg.norm(to_light, axis=-1)
                 to_light = to_light / dist[..., None]
                 a = m.light_attenuation[lid]
@@ -420,3 +492,41 @@ def build_scene(scene: Scene, skeleton: Skeleton | None = None) -> SceneModel:
         light_ambient=m.light_ambient[light_ids].copy() if len(light_ids) else np.zeros((0, 3)),
     )
 
+
+# Compiled scenes kept by `build_scene_cached`, most recently used last.
+MODEL_CACHE_SIZE = 8
+_MODEL_CACHE: OrderedDict[tuple, SceneModel] = OrderedDict()
+
+
+def build_scene_cached(scene: Scene, skeleton: Skeleton | None = None, build=None) -> SceneModel:
+    """`build_scene`, reusing the compilation of an earlier call with an equal scene and body
+    shape (the two things the compiled model depends on; straps are placed on the model
+    afterwards). Compiling costs ~45 ms, about 10% of simulating a 20 s session, which a worker
+    that runs many sessions of one subject or scene need not pay each time. Every call gets its
+    own copy of the MjModel (a session changes site poses and light levels on it), so a cached
+    model is never seen by a caller; the index arrays are shared and read-only. Keeps the
+    `MODEL_CACHE_SIZE` most recently used; a scene that cannot be hashed is compiled afresh.
+    `build`: what compiles on a miss (default `build_scene`)."""
+    build = build or build_scene
+    skeleton = skeleton or Skeleton()
+    key = (scene, skeleton.shape)
+    try:
+        hash(key)
+    except TypeError:  # e.g. occluders given as a list
+        return build(scene, skeleton)
+    cached = _MODEL_CACHE.get(key)
+    if cached is None:
+        cached = build(scene, skeleton)
+        _MODEL_CACHE[key] = cached
+        while len(_MODEL_CACHE) > MODEL_CACHE_SIZE:
+            _MODEL_CACHE.popitem(last=False)
+    else:
+        _MODEL_CACHE.move_to_end(key)
+    model = copy.copy(cached.model)  # mj_copyModel: an independent model
+    return replace(cached, humanoid=replace(cached.humanoid, model=model),
+                   light_diffuse=cached.light_diffuse.copy(), light_ambient=cached.light_ambient.copy())
+
+
+def clear_model_cache() -> None:
+    """Forget the compiled scenes of `build_scene_cached`."""
+    _MODEL_CACHE.clear()

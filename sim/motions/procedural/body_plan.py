@@ -17,7 +17,7 @@ import numpy as np
 from scipy.ndimage import gaussian_filter1d
 from scipy.spatial.transform import Rotation
 
-from sim.frames import frame_from_axes, matrix_to_quat, quat
+from sim.frames import euler_matrix, euler_quat, frame_from_axes, matrix_to_quat
 from sim.body.kinematics import foot_point_positions, forward_kinematics
 from sim.body.skeleton import JOINT_INDEX, JOINT_LIMITS, NUM_JOINTS, Skeleton
 
@@ -72,13 +72,13 @@ def pelvis_rotation(yaw: np.ndarray, pitch: np.ndarray, roll: np.ndarray) -> Rot
 
 def foot_rotations(track: FootTrack) -> tuple[np.ndarray, np.ndarray]:
     """Global rotation matrices (T, 3, 3) of the foot segment and the toes."""
-    foot = Rotation.from_euler("ZY", np.stack([track.yaw, track.pitch], axis=1)).as_matrix()
-    toe = Rotation.from_euler("ZY", np.stack([track.yaw, track.toe_pitch], axis=1)).as_matrix()
+    foot = euler_matrix("ZY", np.stack([track.yaw, track.pitch], axis=1))
+    toe = euler_matrix("ZY", np.stack([track.yaw, track.toe_pitch], axis=1))
     return foot, toe
 
 
 def ankle_positions(skel: Skeleton, side: str, track: FootTrack) -> np.ndarray:
-    foot, _ = foot_rotations(track)
+    foot = euler_matrix("ZY", np.stack([track.yaw, track.pitch], axis=1))  # as foot_rotations
     return track.ball - foot @ skel.offsets_m[JOINT_INDEX[f"{side}_foot"]]
 
 
@@ -121,10 +121,10 @@ def solve_leg(skel: Skeleton, side: str, pelvis_pos: np.ndarray, pelvis_rot: np.
     hip = pelvis_pos + pelvis_rot @ o_hip
     d_pelvis = np.einsum("tji,tj->ti", pelvis_rot, ankle - hip)  # target in the pelvis frame
     theta = _knee_angle(o_knee, o_ankle, np.linalg.norm(d_pelvis, axis=1))
-    knee = Rotation.from_euler("Y", theta[:, None]).as_matrix()
+    knee = euler_matrix("Y", theta[:, None])
     leg_in_hip = o_knee + knee @ o_ankle  # ankle relative to hip in the (unrotated) hip frame
     # Knee axis: the foot's lateral axis (from its yaw), expressed in the pelvis frame.
-    yaw_only = Rotation.from_euler("Z", track.yaw[:, None]).as_matrix()
+    yaw_only = euler_matrix("Z", track.yaw[:, None])
     knee_axis = np.einsum("tji,tj->ti", pelvis_rot, yaw_only[:, :, 1])
     src = frame_from_axes(leg_in_hip, np.broadcast_to([0.0, 1.0, 0.0], leg_in_hip.shape))
     dst = frame_from_axes(d_pelvis, knee_axis)
@@ -141,12 +141,11 @@ def solve(plan: BodyPlan, skel: Skeleton) -> tuple[np.ndarray, np.ndarray]:
     T = plan.num_frames
     local = np.zeros((T, NUM_JOINTS, 4))
     local[..., 0] = 1.0
-    pelvis = pelvis_rotation(plan.pelvis_yaw, plan.pelvis_pitch, plan.pelvis_roll)
-    local[:, 0] = quat(pelvis)
+    pelvis = np.stack([plan.pelvis_yaw, plan.pelvis_pitch, plan.pelvis_roll], axis=1)  # as pelvis_rotation
+    local[:, 0] = euler_quat("ZYX", pelvis, canonical=True)
     for name, ang in plan.angles_deg.items():
-        local[:, JOINT_INDEX[name]] = quat(
-            Rotation.from_euler(JOINT_LIMITS[name].order, ang, degrees=True))
-    pelvis_m = pelvis.as_matrix()
+        local[:, JOINT_INDEX[name]] = euler_quat(JOINT_LIMITS[name].order, np.deg2rad(ang), canonical=True)
+    pelvis_m = euler_matrix("ZYX", pelvis)
     for side in ("l", "r"):
         for name, mats in solve_leg(skel, side, plan.pelvis_pos, pelvis_m, plan.feet[side]).items():
             local[:, JOINT_INDEX[name]] = matrix_to_quat(mats)
@@ -245,9 +244,8 @@ def _swing_in_joint_space(skel: Skeleton, plan: BodyPlan, local: np.ndarray, sid
     rate = np.broadcast_to(plan.retraction_radps, (T,))
     retract = {a: contact_retraction(b - a, plan.fps, float(rate[b])) for a, b, u in spans}
     active = spans
-    inner = np.zeros(T, bool)
-    for a, b, u in spans:
-        inner[a + 1:b] = True
+    low = np.full(T, np.inf)
+    chain = (f"{side}_foot",)  # the soles hang on the foot and ankle: FK of this leg only
     for _ in range(16):
         for a, b, u in active:  # only spans whose bumps changed are recomputed
             for ang, smooth in zip(angles, base):
@@ -266,11 +264,15 @@ def _swing_in_joint_space(skel: Skeleton, plan: BodyPlan, local: np.ndarray, sid
                 if hit.any():
                     blurred = gaussian_filter1d(ang[a:b + 1], SWING_SMOOTH_S * plan.fps, axis=0, mode="nearest")
                     ang[a + 1:b, hit] += taper[:, None] * (blurred[1:-1, hit] - ang[a + 1:b, hit])
+        # Only the spans that changed are converted and measured again (row by row, the same
+        # numbers as converting every swing frame each round).
+        inner = np.zeros(T, bool)
+        for a, b, u in active:
+            inner[a + 1:b] = True
         for i, o, ang in zip(ids, orders, angles):
-            local[inner, i] = quat(Rotation.from_euler(o, ang[inner]))
-        glob, pos = forward_kinematics(skel, plan.pelvis_pos[inner], local[inner])
-        soles = foot_point_positions(skel, glob, pos)
-        low = np.full(T, np.inf)
+            local[inner, i] = euler_quat(o, ang[inner], canonical=True)
+        glob, pos = forward_kinematics(skel, plan.pelvis_pos[inner], local[inner], joints=chain)
+        soles = foot_point_positions(skel, glob, pos, sides=(side,))
         low[inner] = np.minimum(soles[f"{side}_heel"][:, 2], soles[f"{side}_ball"][:, 2])
         # clearance counts mid-swing; near lift-off and touch-down the foot is meant to be low
         need = {a: np.where((u > 0.15) & (u < 0.75), MIN_TOE_CLEARANCE_M, np.where(u < 0.97, 0.0, -1.0))
