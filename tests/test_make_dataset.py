@@ -225,3 +225,11 @@ def test_cli_unwritable_folder_gives_one_line_and_exit_2(tmp_path, capsys):
     assert cli.main([str(TINY), "--out", str(blocker / "sub"), "--quiet"]) == cli.EXIT_BAD_INPUT
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith(f"error: out folder {blocker / 'sub'}: cannot be made"), err
+
+
+def test_a_folder_another_run_is_writing_is_refused(tiny, tmp_path):
+    from sim.datasets.build import _FolderLock
+
+    with _FolderLock(tmp_path):  # as a second process would hold it
+        with pytest.raises(ConfigError, match="another make_dataset run is writing it"):
+            make_dataset(tiny, tmp_path, workers=1, progress=False)

@@ -381,6 +381,14 @@ def _prepare_folder(out_dir: Path) -> None:
         raise ConfigError(f"out folder {out_dir}: cannot be written ({exc.strerror})") from None
 
 
+def _remove_shards(out_dir: Path) -> None:
+    """Starting over: every shard file of the folder goes (listed in the old manifest or not, e.g.
+    one a killed run finished after its last manifest update), other files stay."""
+    for item in out_dir.iterdir():
+        if item.is_file() and _SHARD_NAME.match(item.name):
+            item.unlink()
+
+
 def _previous(out_dir: Path, digest: str, spec, force: bool) -> tuple[dict[str, dict], list[dict]]:
     """Entries of an earlier run for the same spec (file -> entry) and its created_by records."""
     path = out_dir / MANIFEST_NAME
@@ -390,14 +398,13 @@ def _previous(out_dir: Path, digest: str, spec, force: bool) -> tuple[dict[str, 
         old = load_manifest(path)
     except DatasetError:
         if force:
+            _remove_shards(out_dir)
             return {}, []
         raise ConfigError(f"out folder {out_dir}: {MANIFEST_NAME} is not a readable dataset manifest; "
                           f"give another folder, or start over with force (--force)") from None
     if old.data["spec_hash"] != digest:
         if force:
-            for entry in old.shards:  # the old dataset's own shard files only
-                if _SHARD_NAME.match(str(entry.get("file", ""))):
-                    (out_dir / entry["file"]).unlink(missing_ok=True)
+            _remove_shards(out_dir)
             return {}, []
         raise ConfigError(f"out folder {out_dir} holds dataset '{old.data.get('name')}' of another spec "
                           f"(spec_hash {old.data['spec_hash'][:12]}..., this spec '{spec.name}' is "
@@ -536,9 +543,7 @@ def _run_tasks(spec, todo: list[ShardTask], existing: set[str], out_dir: Path, e
                 bar.update(entry["frames"])
                 save(stats.shard_errors)
         finally:
-            bar.close()
-            for ref in in_flight:  # interrupted: stop what is running
-                ray.cancel(ref, force=True)
+            bar.close()  # interrupted: ray.shutdown (or the end of this job on a cluster) stops the rest
     finally:
         if started:
             ray.shutdown()
