@@ -127,6 +127,47 @@ def euler_to_matrix(seq: str, angles_rad: np.ndarray) -> np.ndarray:
     return out
 
 
+def euler_quat(seq: str, angles_rad: np.ndarray, canonical: bool = False) -> np.ndarray:
+    """(N, 4) (w, x, y, z) quaternions of Euler angles (N, len(seq)), intrinsic for "XYZ"-style
+    `seq`, extrinsic for "xyz": scipy's `Rotation.from_euler(seq, angles).as_quat(canonical,
+    scalar_first=True)` term for term (the same bits), without scipy's ~2 us per row (scipy 1.17),
+    for procedural synthesis, which converts long tracks many times."""
+    angles = np.asarray(angles_rad, float).reshape(-1, len(seq))
+    axes = ["xyz".index(c) for c in seq.lower()]
+
+    def elementary(axis: int, angle: np.ndarray) -> np.ndarray:  # scalar last, as scipy composes
+        e = np.zeros((len(angle), 4))
+        e[:, 3] = np.cos(angle / 2)
+        e[:, axis] = np.sin(angle / 2)
+        return e
+
+    def compose(p: np.ndarray, q: np.ndarray) -> np.ndarray:
+        (px, py, pz, pw), (qx, qy, qz, qw) = p.T, q.T
+        return np.stack([pw * qx + qw * px + (py * qz - pz * qy), pw * qy + qw * py + (pz * qx - px * qz),
+                         pw * qz + qw * pz + (px * qy - py * qx), pw * qw - px * qx - py * qy - pz * qz], axis=1)
+
+    q = elementary(axes[0], angles[:, 0])
+    for k in range(1, len(seq)):
+        e = elementary(axes[k], angles[:, k])
+        q = compose(q, e) if seq.isupper() else compose(e, q)
+    if canonical:  # scipy's rule: w >= 0, ties broken by the first non-zero of x, y, z
+        x, y, z, w = q.T
+        flip = (w < 0) | ((w == 0) & ((x < 0) | ((x == 0) & ((y < 0) | ((y == 0) & (z < 0))))))
+        q = np.where(flip[:, None], -q, q)
+    return q[:, [3, 0, 1, 2]]
+
+
+def euler_matrix(seq: str, angles_rad: np.ndarray) -> np.ndarray:
+    """(N, 3, 3) `Rotation.from_euler(seq, angles).as_matrix()`, the same bits (see `euler_quat`;
+    `euler_to_matrix` composes matrices instead, which rounds differently)."""
+    w, x, y, z = euler_quat(seq, angles_rad).T
+    x2, y2, z2, w2 = x * x, y * y, z * z, w * w
+    xy, zw, xz, yw, yz, xw = x * y, z * w, x * z, y * w, y * z, x * w
+    return np.stack([x2 - y2 - z2 + w2, 2 * (xy - zw), 2 * (xz + yw),
+                     2 * (xy + zw), -x2 + y2 - z2 + w2, 2 * (yz - xw),
+                     2 * (xz - yw), 2 * (yz + xw), -x2 - y2 + z2 + w2], axis=1).reshape(-1, 3, 3)
+
+
 def frame_from_axes(primary: np.ndarray, secondary: np.ndarray) -> np.ndarray:
     """(..., 3, 3) rotations whose columns are `primary`, `secondary` made orthogonal to it, and
     their cross product (the "triad" construction): a frame fixed by two directions. Degenerate
