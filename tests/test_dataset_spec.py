@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 import yaml
 
+from sim.capture.spec import SessionSpec
 from sim.datasets.sampling import camera_placement, motion_clip_id, sample_session, session_spec
 from sim.datasets.spec import SPLITS, DatasetSpec, load_dataset_spec, spec_hash, split_of
 from sim.errors import ConfigError
@@ -116,6 +117,8 @@ def test_motion_returned_is_the_specs_motion(tiny):
         built = session.motion.build(session.body)
         assert np.array_equal(built.local_quats, motion.local_quats)
         assert np.array_equal(built.root_pos_m, motion.root_pos_m)
+        again = SessionSpec.from_dict(json.loads(json.dumps(session.to_dict())))  # as simulate_spec reads it
+        assert np.array_equal(again.motion.build(again.body).root_pos_m, motion.root_pos_m)
         assert 3.0 - 1e-6 <= motion.duration_s <= 4.0 + 0.05
 
 

@@ -124,7 +124,7 @@ def _build_motion(spec: DatasetSpec, split: str, index: int, body: BodyShape) ->
         return full_spec, full
     rng = _rng(spec, split, index, "frame_range")
     start = 0.0 if plan["kind"] == "procedural" else round(float(rng.uniform(0.0, duration - session_s)), 6)
-    end = round(start + session_s, 6)
+    end = min(round(start + session_s, 6), duration)
     motion_spec = replace(full_spec, start_s=start, end_s=end)
     return motion_spec, full.trim(start, end)  # what MotionSpec.build does after loading
 

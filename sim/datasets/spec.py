@@ -631,6 +631,7 @@ class DatasetSpec:
         spec = read_section(cls, d, source, "")
         _listing.cache_clear()  # a spec read now sees the motion folders as they are now
         _licence_text.cache_clear()
+        _split_clips.cache_clear()
         _check_spec(spec, source)
         return spec
 
@@ -816,13 +817,19 @@ def _source_clips(source, split: str, spec: DatasetSpec) -> tuple[str, ...]:
 def source_clips(source: FileSource, split: str, fractions: dict) -> tuple[str, ...]:
     """Relative paths of the files of `source` that belong to `split` (none when an optional
     source's folder is absent)."""
+    return _split_clips(source, split, tuple(fractions.get(s, 0.0) for s in SPLITS))
+
+
+@lru_cache(maxsize=256)
+def _split_clips(source: FileSource, split: str, fractions: tuple[float, ...]) -> tuple[str, ...]:
     root = _root(source)
     if not root.exists():
         return ()
     files = _listing(str(root))
     if source.split is not None:
         return files if source.split == split else ()
-    return tuple(f for f in files if split_of(f, fractions) == split)
+    shares = dict(zip(SPLITS, fractions))
+    return tuple(f for f in files if split_of(f, shares) == split)
 
 
 @lru_cache(maxsize=256)
