@@ -44,9 +44,9 @@ def main() -> int:
         if args.max_session_s is not None and (session.motion.end_s or 1e9) > args.max_session_s:
             session = dataclasses.replace(session, motion=dataclasses.replace(
                 session.motion, end_s=session.motion.start_s + args.max_session_s))
-        for label, s in (("with", session),
-                         ("without", dataclasses.replace(session, scene=dataclasses.replace(session.scene, occluders=()),
-                                                         faults=tuple(f for f in session.faults if f.kind != "occluder")))):
+        bare = dataclasses.replace(session, scene=dataclasses.replace(session.scene, occluders=()),
+                                   faults=tuple(f for f in session.faults if f.kind != "occluder"))
+        for label, s in (("with", session), ("without", bare)):
             phase = np.asarray(simulate(s)["cam_phase"])
             counts[label] += np.bincount(phase, minlength=len(PHASES))
             if label == "with" and np.isin(phase, (1, 2)).any():

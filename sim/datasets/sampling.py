@@ -75,7 +75,8 @@ def _motion_plan(spec: DatasetSpec, split: str, index: int) -> dict:
         clips = source_clips(source, split, m.split_fractions)
         rel = clips[int(rng.integers(len(clips)))]
         folder = source_folder(source)
-        return {"source": k, "kind": "file", "file": str(folder / rel), "clip_id": f"file:{folder.name}/{rel}", "fps": fps,
+        return {"source": k, "kind": "file", "file": str(folder / rel), "clip_id": f"file:{folder.name}/{rel}",
+                "fps": fps,
                 "session_s": session_s, "rig": source.rig, "lowpass_hz": source.lowpass_hz}
     n = int(source.clips_per_session.draw(rng))
     families = [source.families.draw(rng) for _ in range(n)]
@@ -227,7 +228,8 @@ def _occluder(kind: str, o, rng, at_xy: np.ndarray, across: float, duration_s: f
         return Box(center_m=(x, y, height / 2), size_m=(width, depth, height), yaw_deg=yaw, name=f"box{k}")
     if kind == "wall":
         d = 0.5 * width * np.array([math.cos(across), math.sin(across)])
-        return Wall(start_xy=(x - float(d[0]), y - float(d[1])), end_xy=(x + float(d[0]), y + float(d[1])), height_m=height, thickness_m=0.12,
+        return Wall(start_xy=(x - float(d[0]), y - float(d[1])), end_xy=(x + float(d[0]), y + float(d[1])),
+                    height_m=height, thickness_m=0.12,
                     name=f"wall{k}")
     if kind == "pillar":
         return Pillar(center_xy=(x, y), radius_m=float(o.pillar_radius_m.draw(rng)), height_m=2.5, name=f"pillar{k}")
@@ -298,7 +300,8 @@ def _sensors(spec: DatasetSpec, split: str, index: int) -> dict:
                              float(s.imu.bias_scale.draw(rng)))
     base = detector_profile(s.detector.profile.draw(rng))
     detector = base.with_(jitter_frac=base.jitter_frac * float(s.detector.jitter_scale.draw(rng)))
-    return {"imu": imu, "imu_mode": s.imu_mode.draw(rng), "use_magnetometer": bool(rng.random() < s.magnetometer_probability),
+    return {"imu": imu, "imu_mode": s.imu_mode.draw(rng),
+            "use_magnetometer": bool(rng.random() < s.magnetometer_probability),
             "detector": detector, "visibility": s.visibility.draw(rng),
             "straps": "random" if rng.random() < s.random_straps_probability else None}
 

@@ -199,7 +199,8 @@ def read_dist(value, where: str, path: str, kind: str = "number", lo: float | No
         low, high = dist.low, dist.high
         if lo is not None and (low < lo or (lo_open and low <= lo)):
             raise _fail(where, path, f"{low:g} is below the allowed {'(' if lo_open else '['}{lo:g}, "
-                                     f"{'inf' if hi is None else format(hi, 'g')}{')' if hi_open or hi is None else ']'}")
+                                     f"{'inf' if hi is None else format(hi, 'g')}"
+                                     f"{')' if hi_open or hi is None else ']'}")
         if hi is not None and (high > hi or (hi_open and high >= hi)):
             raise _fail(where, path, f"{high:g} is above the allowed {'(' if lo_open else '['}"
                                      f"{'-inf' if lo is None else format(lo, 'g')}, {hi:g}{')' if hi_open else ']'}")
@@ -288,7 +289,8 @@ def _read_sources(value, where: str, path: str) -> tuple:
             if not source.files:
                 raise _fail(where, f"{p}.files", "empty path")
             if source.split is not None and source.split not in SPLITS:
-                raise _fail(where, f"{p}.split", f"{_describe(source.split)} is not a split; use one of {', '.join(SPLITS)}")
+                raise _fail(where, f"{p}.split", f"{_describe(source.split)} is not a split; use one of "
+                                                 f"{', '.join(SPLITS)}")
             out.append(source)
     return tuple(out)
 
@@ -311,7 +313,8 @@ def _check_family(family: str, where: str, path: str) -> None:
     for name in names:
         if CLIPS[name].start != state:
             raise _fail(where, path, f"family '{family}': '{name}' starts {CLIPS[name].start} but the family is "
-                                     f"{state} there (a family starts and ends standing, e.g. sit_down+sit_still+stand_up)")
+                                     f"{state} there (a family starts and ends standing, e.g. "
+                                     "sit_down+sit_still+stand_up)")
         state = CLIPS[name].end
     if state != "standing":
         raise _fail(where, path, f"family '{family}' ends {state}; a family must end standing (add +stand_up)")
@@ -427,9 +430,10 @@ class OccludersSpec:
     """`count` objects of `types`; with probability `between_probability` each stands on the line of
     sight from the camera to a random point of the subject's path (part way, `between_fraction` of
     the way from the camera, shifted across the line by `lateral_offset_m`, so that it hides all
-    of the subject, part of it or nothing, as the subject moves), otherwise somewhere around the path; never within `clearance_m` of
-    the path itself (the subject does not walk through it) nor around the camera. Moving panels
-    slide across the line of sight once during the session."""
+    of the subject, part of it or nothing, as the subject moves), otherwise somewhere around the
+    path; never within `clearance_m` of the path itself (the subject does not walk through it) nor
+    around the camera (an occluder not placed so in 8 tries is left out). Moving panels slide
+    across the line of sight once during the session."""
 
     count: Dist = field(default=Dist.const(0, True), metadata=_d("int", lo=0, hi=20))
     types: Dist = field(default=Dist.choice(tuple(OCCLUDER_TYPES)), metadata={"read": _read_types})
@@ -706,7 +710,8 @@ def _check_spec(spec: DatasetSpec, where: str) -> None:
     d_for_high = cams.distance_m.high if pitch_hi >= 0 else cams.distance_m.low
     highest = cams.aim_height_m.high + d_for_high * math.sin(pitch_hi)
     if highest < cams.min_height_m:
-        raise _fail(where, "cameras.pitch_deg", f"every draw puts the camera below min_height_m={cams.min_height_m:g} m "
+        raise _fail(where, "cameras.pitch_deg", f"every draw puts the camera below "
+                                                f"min_height_m={cams.min_height_m:g} m "
                                                 f"(highest {highest:.2f} m: aim {cams.aim_height_m.high:g} m, pitch "
                                                 f"{cams.pitch_deg.high:g} deg, distance {d_for_high:g} m)")
     for name in _BODY_FIELDS:
@@ -731,7 +736,8 @@ def _check_spec(spec: DatasetSpec, where: str) -> None:
             for k1, k2 in product(*[(d.low, d.high) for d in coeffs[:2]]):
                 lens = (k1, k2) + tangential_k3
                 try:
-                    _ = PinholeCamera(width=width, height=height, fov_deg=cams.fov_deg.high, distortion=lens).render_size
+                    camera = PinholeCamera(width=width, height=height, fov_deg=cams.fov_deg.high, distortion=lens)
+                    _ = camera.render_size  # builds (and checks) the lens map
                 except ConfigError as exc:
                     raise _fail(where, "cameras.distortion", f"at {resolution}, fov {cams.fov_deg.high:g} deg, "
                                                              f"coefficients {lens}: {exc}") from None
@@ -742,7 +748,8 @@ def _check_spec(spec: DatasetSpec, where: str) -> None:
                 try:
                     scaled_imu_profile(name, ns, bs)
                 except ConfigError as exc:
-                    raise _fail(where, "sensors.imu", f"profile {name} scaled by noise {ns:g}, bias {bs:g}: {exc}") from None
+                    raise _fail(where, "sensors.imu", f"profile {name} scaled by noise {ns:g}, bias {bs:g}: "
+                                                      f"{exc}") from None
     for i, source in enumerate(spec.motions.sources):
         if isinstance(source, FileSource):
             _check_files(spec, source, where, f"motions.sources[{i}]")
