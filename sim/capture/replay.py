@@ -72,9 +72,13 @@ _KINEMATIC_SENSORS = frozenset(int(t) for t in (mujoco.mjtSensor.mjSENS_ACCELERO
                                                 mujoco.mjtSensor.mjSENS_MAGNETOMETER))
 
 
+# `_sensor_pass` clears MuJoCo's "cacc is up to date" flag; a MuJoCo without it gets `mj_inverse`.
+_HAS_RNEPOST_FLAG = hasattr(mujoco.MjData(mujoco.MjModel.from_xml_string("<mujoco/>")), "flg_rnepost")
+
+
 def _sensors_only(model: mujoco.MjModel) -> bool:
-    """Whether every sensor of `model` is one `_sensor_pass` evaluates."""
-    return set(model.sensor_type.tolist()) <= _KINEMATIC_SENSORS
+    """Whether every sensor of `model` is one `_sensor_pass` evaluates (exactly)."""
+    return _HAS_RNEPOST_FLAG and set(model.sensor_type.tolist()) <= _KINEMATIC_SENSORS
 
 
 def _sensor_pass(model: mujoco.MjModel, data: mujoco.MjData) -> None:
@@ -82,8 +86,7 @@ def _sensor_pass(model: mujoco.MjModel, data: mujoco.MjData) -> None:
     qacc), without the inverse dynamics and collisions it does not use: positions, then
     velocities, then accelerations (cacc from the given qacc by `mj_rnePostConstraint`, which
     `mj_sensorAcc` runs when `flg_rnepost` is clear). Same numbers as `mj_inverse`, bit for bit
-    (tests/test_pipeline_speed_paths.py holds the two together), at
-    about a third of its cost."""
+    (tests/test_pipeline_speed_paths.py holds the two together), at about a third of its cost."""
     mujoco.mj_kinematics(model, data)
     mujoco.mj_comPos(model, data)
     mujoco.mj_sensorPos(model, data)

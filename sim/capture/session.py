@@ -274,7 +274,8 @@ def _check_spec_motion(spec: SessionSpec, motion: Motion) -> None:
             raise ConfigError(f"{where}: motion '{motion.name}' (source {source.get('kind')}, seed "
                               f"{source.get('seed')}) is not the spec's motion (procedural '{want.procedural}', "
                               f"seed {want.seed}); give spec.motion.build(spec.body)")
-    elif os.path.abspath(str(source.get("file", ""))) != os.path.abspath(want.file):
+    elif source.get("kind") == "procedural" or ("file" in source
+                                                 and os.path.abspath(str(source["file"])) != os.path.abspath(want.file)):
         raise ConfigError(f"{where}: motion '{motion.name}' comes from file '{source.get('file')}', the spec's "
                           f"motion.file is '{want.file}'; give spec.motion.build(spec.body)")
     if want.end_s is not None:
