@@ -19,8 +19,6 @@ is refused (`force=True` starts over). See docs/DATASET.md, "Making a dataset" a
 
 from __future__ import annotations
 
-import functools
-import inspect
 import json
 import math
 import os
@@ -86,22 +84,14 @@ def plan(spec) -> list[ShardTask]:
 
 def _simulate_session(spec, split: str, index: int):
     """(info, arrays) of one session: drawn, simulated in memory (no video), stored."""
-    from sim.capture import session as session_mod
+    from sim.capture.session import simulate_spec
     from sim.datasets.sampling import motion_clip_id, sample_session
     from sim.datasets.shards import session_arrays, session_info
 
     session_spec, motion = sample_session(spec, split, index)
-    if _takes_motion(session_mod.simulate_spec):  # the motion sample_session built, not built again
-        rec = session_mod.simulate_spec(session_spec, motion=motion)
-    else:
-        rec = session_mod.simulate_spec(session_spec)
+    rec = simulate_spec(session_spec, motion=motion)  # the motion sample_session built, not built again
     info = session_info(None, rec, split, index, motion_clip_id(spec, split, index))  # spec: rec.meta["spec"]
     return info, session_arrays(rec)
-
-
-@functools.lru_cache(maxsize=None)
-def _takes_motion(function) -> bool:
-    return "motion" in inspect.signature(function).parameters
 
 
 def _error_text(exc: BaseException) -> str:
@@ -109,22 +99,18 @@ def _error_text(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {message}" if message else type(exc).__name__
 
 
-def make_shard(spec, task: ShardTask, out_dir: str | os.PathLike, retries: int = 1,
-               simulate_one: Callable | None = None) -> dict:
+def make_shard(spec, task: ShardTask, out_dir: str | os.PathLike, retries: int = 1) -> dict:
     """Make shard `task` of `spec` in `out_dir` and return its manifest entry.
 
     Each session is simulated; one that raises is tried again up to `retries` times with the same
     inputs (a deterministic failure fails again, a transient one such as MemoryError or OSError may
     pass) and is then listed in the entry's "failed" with its error type and message. The shard file
     holds the sessions that succeeded, in index order, and is written atomically; when every session
-    failed there is no file (the entry's "sha256" is None).
-    `simulate_one(spec, split, index) -> (info, arrays)` replaces the simulation (for tools that
-    wrap it); the default is the real one."""
+    failed there is no file (the entry's "sha256" is None)."""
     from sim.datasets.shards import write_shard
 
     if isinstance(retries, bool) or not isinstance(retries, int) or retries < 0:
         raise ConfigError(f"retries={retries!r}: give a whole number >= 0")
-    simulate_one = simulate_one or _simulate_session
     out_dir = Path(out_dir)
     sessions, failed = [], []
     frames = camera_frames = 0
@@ -133,7 +119,7 @@ def make_shard(spec, task: ShardTask, out_dir: str | os.PathLike, retries: int =
         errors = []
         for _attempt in range(retries + 1):
             try:
-                info, arrays = simulate_one(spec, task.split, index)
+                info, arrays = _simulate_session(spec, task.split, index)
             except Exception as exc:  # noqa: BLE001 - any failure is recorded, never dropped
                 errors.append(exc)
                 continue
