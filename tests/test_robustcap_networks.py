@@ -19,7 +19,8 @@ from estimator.robustcap import features as F
 from estimator.robustcap.config import NETWORKS, RobustCapConfig
 from estimator.robustcap.networks import (SHAPES, RobustCapNetworks, camera_to_root, fuse_joints, fusion_weight,
                                           root_to_camera, supporting_foot_velocity, translation_filter)
-from estimator.robustcap.targets import fk_positions, sixd_to_matrix, window_targets
+from estimator.robustcap.targets import fk_positions, window_targets
+from estimator.rotations import quat_wxyz_to_matrix, sixd_to_matrix
 from estimator.robustcap.training import LOSS_NAMES, Trainer, load_checkpoint, save_checkpoint
 from sim.body.anatomy import NUM_IMUS, ROOT_IMU_INDEX
 from sim.body.skeleton import Skeleton
@@ -110,7 +111,7 @@ def test_root_frame_is_the_pelvis_through_the_nominal_mount(recordings):
         b = _batch(F.windows_from_recording(rec, WINDOW))
         G = torch.as_tensor(quat_to_matrix(np.asarray(rec.meta["imu_global_to_world"])))
         est = G @ F.window_inputs(b)["root_rot"].double()
-        true = F.quat_wxyz_to_matrix(b["gt_root_quat"].double())
+        true = quat_wxyz_to_matrix(b["gt_root_quat"].double())
         err_deg = torch.rad2deg(roma.rotmat_geodesic_distance(est, true))
         if bound is None:
             assert err_deg.max() < 0.01  # measured 0.0005 (float32 windows)
@@ -180,7 +181,7 @@ def test_targets_against_ground_truth(recordings, batch):
     # Offsets are the subject's skeleton (the default BodyShape here).
     assert (y["bone_offsets_m"].double() - torch.as_tensor(Skeleton().offsets_m)).abs().max() < 1e-3
     # The root frame is the true pelvis: its joints turned back into the world give the truth.
-    root = F.quat_wxyz_to_matrix(batch["gt_root_quat"].double())
+    root = quat_wxyz_to_matrix(batch["gt_root_quat"].double())
     world = torch.einsum("bwij,bwkj->bwki", root, y["joints_root"].double().reshape(B, W, 23, 3))
     truth = (batch["gt_joint_pos_m"] - batch["gt_joint_pos_m"][..., :1, :]).double()[..., 1:, :]
     assert (world - truth).abs().max() < 1e-5
@@ -196,6 +197,19 @@ def test_targets_against_ground_truth(recordings, batch):
     true_moved = (batch["gt_root_pos_m"][:, -1] - batch["gt_root_pos_m"][:, 0]).double()
     assert (moved - true_moved).norm(dim=-1).max() < 0.02 and true_moved.norm(dim=-1).max() > 0.5
     assert torch.equal(y["contact"].bool(), batch["gt_foot_contact"])
+
+
+def test_fk_matches_the_kinematic_chain(batch):
+    """P3's FK (any offsets, matrices) gives the project's differentiable chain's joints on its skeleton."""
+    from sim.body.kinematic_chain import KinematicChain
+
+    chain = KinematicChain()
+    local = quat_wxyz_to_matrix(batch["gt_joint_local_quat"][:2, ::10].double()).reshape(-1, 24, 3, 3)
+    root = quat_wxyz_to_matrix(batch["gt_root_quat"][:2, ::10].double()).reshape(-1, 3, 3)
+    local = torch.cat([root[:, None], local[:, 1:]], dim=1)
+    theirs = chain.forward_rotmat(local, torch.zeros(len(local), 3, dtype=torch.float64), list(chain.joint_frames))
+    mine = fk_positions(local, torch.as_tensor(chain.skeleton.offsets_m), root=root)
+    assert (mine - theirs).abs().max() < 1e-6
 
 
 def test_network_shapes_and_streaming_equals_sequence(batch):
@@ -293,8 +307,14 @@ def test_quick_training_reduces_every_loss(windows):
     assert trainer.steps == 50
 
 
-def test_checkpoint_round_trip(tmp_path, windows):
-    trainer, _, _ = _quick_run(windows[:4], 3)
+def test_best_validation_weights_and_checkpoint_round_trip(tmp_path, windows):
+    trainer = Trainer(RobustCapConfig.quick())
+    val = [_batch(windows[-4:])]
+    log = trainer.fit(itertools.cycle([_batch(windows[:8])]), 6, val_batches=val, val_every=2, progress=False)
+    assert [e["step"] for e in log] == [2, 4, 6]
+    final = trainer.evaluate(val)
+    for name in ("p1", "p2", "t1", "t2", "t3"):  # P3's loss also depends on P1/P2's weights
+        assert final[name] == pytest.approx(min(e["val"][name] for e in log), rel=1e-6)
     model = trainer.model.eval()
     path = save_checkpoint(tmp_path / "w.pt", model, {"seed": 0, "dataset_manifest": None, "note": "test"})
     loaded, manifest = load_checkpoint(path)

@@ -39,6 +39,8 @@ class RobustCapConfig:
     # training
     window_frames: int = 120
     batch_size: int = 32
+    train_steps: int = 2000         # about an hour on one core at ~2,200 frames/s (32 x 120 frames a step)
+    val_every: int = 200
     learning_rate: float = 1e-3
     weight_decay: float = 0.0
     grad_clip: float = 1.0
@@ -57,7 +59,8 @@ class RobustCapConfig:
                   isinstance(value, int) and not isinstance(value, bool))
             if not ok:
                 raise ConfigError(f"RobustCapConfig.{f.name}={value!r}: expected {kind.__name__}")
-        for name in [f"{n}_hidden" for n in NETWORKS] + ["init_hidden", "layers", "window_frames", "batch_size"]:
+        for name in [f"{n}_hidden" for n in NETWORKS] + ["init_hidden", "layers", "window_frames", "batch_size",
+                                                             "train_steps", "val_every"]:
             if getattr(self, name) < 1:
                 raise ConfigError(f"RobustCapConfig.{name}={getattr(self, name)!r}: must be >= 1")
         if not 0.0 <= self.dropout < 1.0:
@@ -82,7 +85,7 @@ class RobustCapConfig:
         """Tiny networks for tests and `--quick` runs (seconds)."""
         return RobustCapConfig(p1_hidden=32, p2_hidden=32, p3_hidden=32, t1_hidden=16, t2_hidden=16,
                                t3_hidden=24, init_hidden=32, dropout=0.0, window_frames=60, batch_size=8,
-                               learning_rate=3e-3)
+                               train_steps=50, val_every=25, learning_rate=3e-3)
 
     def hidden(self, net: str) -> int:
         return getattr(self, f"{net}_hidden")

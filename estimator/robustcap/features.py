@@ -33,9 +33,9 @@ Choices, stated once here:
 from __future__ import annotations
 
 import numpy as np
-import roma
 import torch
 
+from estimator.rotations import quat_wxyz_to_matrix
 from sim.body.anatomy import IMU_NAMES, LANDMARK_NAMES, NUM_IMUS, NUM_LANDMARKS, ROOT_IMU_INDEX, imu_sites
 from sim.body.skeleton import Skeleton
 from sim.errors import ConfigError
@@ -75,11 +75,6 @@ def _nominal_mounts() -> torch.Tensor:
 
 
 NOMINAL_MOUNTS = _nominal_mounts()
-
-
-def quat_wxyz_to_matrix(q: torch.Tensor) -> torch.Tensor:
-    """(..., 4) (w, x, y, z) quaternions -> (..., 3, 3); roma orders them (x, y, z, w)."""
-    return roma.unitquat_to_rotmat(roma.quat_normalize(q[..., [1, 2, 3, 0]]))
 
 
 def heading_matrix(R: torch.Tensor) -> torch.Tensor:

@@ -2,7 +2,7 @@
 position, binary cross-entropy on contact, and P3's 1 * rotation MSE + 100 * FK-position MSE.
 
 P3's FK term runs forward kinematics of the predicted local rotations (Gram-Schmidt of the 6D
-output, roma) over the subject's bone offsets from the window's ground truth, in the root frame,
+output, estimator.rotations) over the subject's bone offsets from the window's ground truth, in the root frame,
 and compares the 23 joints with the root-frame targets.
 """
 
@@ -11,7 +11,8 @@ from __future__ import annotations
 import torch
 import torch.nn.functional as F
 
-from estimator.robustcap.targets import fk_positions, sixd_to_matrix
+from estimator.robustcap.targets import fk_positions
+from estimator.rotations import sixd_to_matrix
 
 
 def joint_loss(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:

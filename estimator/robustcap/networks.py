@@ -83,9 +83,21 @@ class RNN(nn.Module):
         return self.out(h), state
 
     def step(self, x: torch.Tensor, state: State) -> tuple[torch.Tensor, State]:
-        """One frame: (B, n_in) and the state -> (B, n_out) and the next state."""
-        y, state = self.run(x[:, None, :], state=state)
-        return y[:, 0], state
+        """One frame: (B, n_in) and the state -> (B, n_out) and the next state; the LSTM's own
+        equations on its weights (gates i, f, g, o), because nn.LSTM on a one-frame sequence costs
+        5-20x more on a CPU (6 ms against 0.3 ms at 256 units, batch 1, one thread)."""
+        h0, c0 = state
+        inp = torch.relu(self.inp(self.drop(x)))
+        hs, cs = [], []
+        for k in range(self.layers):
+            gates = torch.addmm(getattr(self.lstm, f"bias_ih_l{k}"), inp, getattr(self.lstm, f"weight_ih_l{k}").t())
+            gates = torch.addmm(gates + getattr(self.lstm, f"bias_hh_l{k}"), h0[k], getattr(self.lstm, f"weight_hh_l{k}").t())
+            i, f, g, o = gates.chunk(4, dim=1)
+            c = torch.sigmoid(f) * c0[k] + torch.sigmoid(i) * torch.tanh(g)
+            inp = torch.sigmoid(o) * torch.tanh(c)
+            hs.append(inp)
+            cs.append(c)
+        return self.out(inp), (torch.stack(hs), torch.stack(cs))
 
 
 class RobustCapNetworks(nn.Module):

@@ -6,8 +6,8 @@ the strap placement and the sensor's errors: the networks learn that difference.
 Per window (B, W, ...):
 - `joints_root` (69): the 23 non-root joints minus the pelvis, in the true root frame (P1);
 - `joints_cam` (69): the same offsets in the camera frame (P2), R_cam^T (p_j - p_0);
-- `rot6d` (24 x 6): local rotations child -> parent in Zhou et al.'s 6D form (the first two
-  columns of the matrix, row-major: r00 r01 r10 r11 r20 r21); joint 0's slot is the pelvis tilt,
+- `rot6d` (24 x 6): local rotations child -> parent in Zhou et al.'s 6D form
+  (`estimator.rotations.matrix_to_sixd`: column 0, then column 1); joint 0's slot is the pelvis tilt,
   Rz(-heading) R_root (its heading about world vertical removed, heading of the body's +X), which
   root-frame forward kinematics does not use (P3);
 - `bone_offsets_m` (24 x 3): the subject's parent-relative rest offsets, read from the ground truth
@@ -20,21 +20,11 @@ Per window (B, W, ...):
 
 from __future__ import annotations
 
-import roma
 import torch
 
 from sim.body.skeleton import NUM_JOINTS, PARENTS
-from estimator.robustcap.features import heading_matrix, quat_wxyz_to_matrix
-
-
-def matrix_to_6d(R: torch.Tensor) -> torch.Tensor:
-    """(..., 3, 3) -> (..., 6): the first two columns, row-major (Zhou et al. 2019)."""
-    return R[..., :, :2].reshape(*R.shape[:-2], 6)
-
-
-def sixd_to_matrix(x: torch.Tensor) -> torch.Tensor:
-    """(..., 6) -> (..., 3, 3) rotations by Gram-Schmidt of the two columns (roma.special_gramschmidt)."""
-    return roma.special_gramschmidt(x.reshape(*x.shape[:-1], 3, 2))
+from estimator.robustcap.features import heading_matrix
+from estimator.rotations import matrix_to_sixd, quat_wxyz_to_matrix, sixd_to_matrix
 
 
 def global_rotations(local: torch.Tensor, root: torch.Tensor) -> torch.Tensor:
@@ -46,9 +36,13 @@ def global_rotations(local: torch.Tensor, root: torch.Tensor) -> torch.Tensor:
 
 
 def fk_positions(local: torch.Tensor, offsets_m: torch.Tensor, root: torch.Tensor | None = None) -> torch.Tensor:
-    """Differentiable forward kinematics: (..., 24, 3, 3) local rotations, (..., 24, 3) offsets
-    (broadcast), optional root rotation (identity: the root frame) -> (..., 24, 3) joint positions
-    relative to the pelvis. Joint 0's local slot is ignored."""
+    """Differentiable forward kinematics of the joints over ANY bone offsets: (..., 24, 3, 3) local
+    rotations, (..., 24, 3) offsets (broadcast: one subject per window), optional root rotation
+    (identity: the root frame) -> (..., 24, 3) joint positions relative to the pelvis; joint 0's
+    local slot is ignored. P3's FK loss uses it rather than `sim.body.kinematic_chain.KinematicChain
+    .forward_rotmat` (which it matches on one skeleton, tests): that chain is built for one subject,
+    goes through hinge angles (gradients inexact at gimbal lock) and costs more at training batch
+    sizes (B x W poses)."""
     if root is None:
         root = torch.eye(3, dtype=local.dtype, device=local.device).expand(*local.shape[:-3], 3, 3)
     rots = [root]
@@ -76,7 +70,7 @@ def window_targets(window: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
     offsets = torch.einsum("bwkji,bwkj->bwki", glob[..., parents, :, :], bone).mean(dim=1)
     offsets = torch.cat([torch.zeros_like(offsets[:, :1]), offsets], dim=1)  # B 24 3
     tilt = heading_matrix(root_R).transpose(-1, -2) @ root_R
-    rot6d = matrix_to_6d(torch.cat([tilt[..., None, :, :], local[..., 1:, :, :]], dim=-3))
+    rot6d = matrix_to_sixd(torch.cat([tilt[..., None, :, :], local[..., 1:, :, :]], dim=-3))
     t = window["time_s"].to(f)
     p = window["gt_root_pos_m"].to(f)
     vel = torch.empty_like(p)

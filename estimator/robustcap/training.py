@@ -131,13 +131,15 @@ class Trainer:
             self.model.nets[name].load_state_dict(state)
 
     def fit(self, batches: Iterator[dict[str, torch.Tensor]], steps: int,
-            val_batches: list[dict[str, torch.Tensor]] | None = None, val_every: int = 100,
+            val_batches: list[dict[str, torch.Tensor]] | None = None, val_every: int | None = None,
             progress: bool = True) -> list[dict]:
         """`steps` training steps from `batches` (an endless iterator), validating every
-        `val_every` steps and at the end; the best validation weights are loaded at the end.
-        Returns the log: one dict per validation (step, train losses averaged since the last, val)."""
+        `val_every` steps (default: the configuration's) and at the end; the best validation
+        weights are loaded at the end. Returns the log: one dict per validation (step, train losses
+        averaged since the last, val, the networks that improved)."""
         from tqdm import tqdm
 
+        val_every = val_every or self.config.val_every
         log, acc, n = [], dict.fromkeys(LOSS_NAMES, 0.0), 0
         bar = tqdm(range(steps), disable=not progress, unit="step", dynamic_ncols=True)
         for i in bar:
