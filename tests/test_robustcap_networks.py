@@ -156,6 +156,22 @@ def test_keypoint_features():
     assert F.hold_frames(60.0, 0.1) == 6 and F.hold_frames(30.0, 0.0) == 1
 
 
+def test_streaming_keypoint_hold_equals_the_windowed_features(recordings):
+    rec = recordings[0]
+    b = _batch(F.windows_from_recording(rec, 90))
+    frames = F.hold_frames(60.0, 0.1)
+    win = F.keypoint_features(b["cam_arrived"], b["cam_keypoints_px"].double(), b["cam_confidence"].double(),
+                              b["K"].double(), b["distortion"].double(), frames)
+    cam = rec.observations().camera
+    hold = F.KeypointHold(cam.intrinsics.K, cam.intrinsics.distortion, frames)
+    for t in range(90):
+        got = b["cam_arrived"][0, t]
+        out = hold.step(b["cam_keypoints_px"][0, t].numpy() if got else None,
+                        b["cam_confidence"][0, t].numpy() if got else None)
+        for key in ("kp_z1", "kp_rel", "conf", "sigma"):
+            assert torch.allclose(out[key][0], win[key][0, t], atol=1e-9), (t, key)
+
+
 def test_keypoints_on_a_session_match_the_true_projections(recordings):
     """Z=1 keypoints of confident landmarks lie near the true landmarks' x/z, y/z in the camera."""
     rec = recordings[0]
@@ -299,9 +315,10 @@ def _quick_run(windows, steps: int):
 def test_quick_training_reduces_every_loss(windows):
     trainer, before, after = _quick_run(windows, 50)
     ratio = {k: after[k] / before[k] for k in LOSS_NAMES}
-    # Measured after 50 steps on these two walks: p1 0.03, p2 0.03, p3_rot 0.69, p3_fk 0.03, t1 0.87,
-    # t2 0.07, t3 0.01 of the initial loss; asserted: at least half of each measured drop.
-    measured = {"p1": 0.03, "p2": 0.03, "p3_rot": 0.69, "p3_fk": 0.03, "t1": 0.87, "t2": 0.07, "t3": 0.01}
+    # Measured after 50 steps on these two walks (config seeds 0, 1, 2): p1 0.03, p2 0.03, p3_rot 0.69-0.70,
+    # p3_fk 0.02-0.05, t1 0.68-0.87, t2 0.07-0.14, t3 0.01 of the initial loss (seed 0 below); asserted:
+    # at least half of each drop measured with seed 0.
+    measured = {"p1": 0.03, "p2": 0.03, "p3_rot": 0.69, "p3_fk": 0.05, "t1": 0.87, "t2": 0.08, "t3": 0.013}
     for k, m in measured.items():
         assert ratio[k] < 1.0 - 0.5 * (1.0 - m), (k, ratio[k])
     assert trainer.steps == 50

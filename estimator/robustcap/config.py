@@ -39,8 +39,8 @@ class RobustCapConfig:
     # training
     window_frames: int = 120
     batch_size: int = 32
-    train_steps: int = 2000         # about an hour on one core at ~2,200 frames/s (32 x 120 frames a step)
-    val_every: int = 200
+    train_steps: int = 1500         # 5.8 M frames: 0.7-1.3 h on one core at 1,200-2,400 frames/s (shared VM)
+    val_every: int = 150
     learning_rate: float = 1e-3
     weight_decay: float = 0.0
     grad_clip: float = 1.0

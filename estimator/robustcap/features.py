@@ -181,6 +181,40 @@ def keypoint_features(arrived: torch.Tensor, keypoints_px: torch.Tensor, confide
     return {"kp_z1": z1, "kp_rel": rel, "conf": conf, "sigma": conf.mean(dim=-1)}
 
 
+class KeypointHold:
+    """The streaming form of `keypoint_features` for one person (batch 1): fed once per IMU frame
+    with the camera frame that arrived at it (or None), it gives the same Z=1 keypoints,
+    root-normalised keypoints, confidences and sigma as the windowed function, so an estimator
+    sees at run time what the networks saw in training."""
+
+    def __init__(self, K: np.ndarray, distortion: np.ndarray, frames: int):
+        self.K = torch.tensor(np.asarray(K, float))[None]
+        d = np.zeros(5)
+        dist = np.asarray(distortion, float).reshape(-1)
+        d[:dist.size] = dist[:5]
+        self.distortion = torch.as_tensor(d)[None]
+        self.frames = frames
+        self._last: dict[str, torch.Tensor] | None = None
+        self._age = 0
+
+    def step(self, keypoints_px: np.ndarray | None, confidence: np.ndarray | None) -> dict[str, torch.Tensor]:
+        """(33, 2) pixels and (33,) confidences of a frame that arrived now, or None: features (1, 33, 2)
+        / (1, 33) / (1,) as in `keypoint_features`."""
+        if keypoints_px is not None:
+            kp = torch.tensor(np.asarray(keypoints_px, float))[None, None]
+            conf = torch.tensor(np.asarray(confidence, float))[None, None]
+            out = keypoint_features(torch.ones(1, 1, dtype=torch.bool), kp, conf, self.K, self.distortion, 1)
+            self._last, self._age = {k: v[:, 0] for k, v in out.items()}, 0
+        else:
+            self._age += 1
+        if self._last is None or self._age >= self.frames:
+            zeros = torch.zeros(1, NUM_LANDMARKS, dtype=torch.float64)
+            return {"kp_z1": torch.zeros(1, NUM_LANDMARKS, 2, dtype=torch.float64),
+                    "kp_rel": torch.zeros(1, NUM_LANDMARKS, 2, dtype=torch.float64), "conf": zeros,
+                    "sigma": zeros.mean(dim=-1)}
+        return dict(self._last)
+
+
 def window_inputs(window: dict[str, torch.Tensor], accel_scale_mps2: float = 30.0,
                   keypoint_hold_s: float = 0.1) -> dict[str, torch.Tensor]:
     """All network inputs of a batch of windows (B, W, ...): x_r, x_c, root_rot, kp_z1, kp_rel, conf,
