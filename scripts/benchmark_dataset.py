@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import shutil
 import sys
@@ -69,7 +70,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--spec", default=str(REPO / "examples" / "datasets" / "default.yaml"))
     parser.add_argument("--minutes", type=float, default=10.0, help="simulated minutes of the throughput spec")
-    parser.add_argument("--hour-minutes", type=float, default=60.0, help="simulated minutes of the long run")
+    parser.add_argument("--hour-minutes", type=float, default=60.0,
+                        help="simulated minutes of the long run (at 60 Hz: 216,000 frames for 60)")
     parser.add_argument("--sessions-per-shard", type=int, default=2,
                         help="shard size of the benchmark specs (small: the two workers stay busy to the end)")
     parser.add_argument("--skip-hour", action="store_true", help="only the 1 vs 2 worker throughput")
@@ -101,10 +103,18 @@ def main(argv: list[str] | None = None) -> int:
         report["two_vs_one"] = round(two["frames_per_s"] / one["frames_per_s"], 3)
         report["identical_shards_1_vs_2_workers"] = one["shas"] == two["shas"]
         if not args.skip_hour:
-            hour = run(sized(base, "hour", sessions_for(base, args.hour_minutes), args.sessions_per_shard), scratch / "hour", 2)
+            # sized from the frames per session just measured (file clips are often shorter than
+            # the session length drawn, so the spec's mean length overestimates them)
+            per_session = two["frames"] / two["sessions"]
+            from sim.datasets.build import _dist_mean
+
+            target_frames = args.hour_minutes * 60.0 * _dist_mean(base.motions.fps)
+            hour_sessions = max(1, math.ceil(target_frames / per_session))
+            hour = run(sized(base, "hour", hour_sessions, args.sessions_per_shard), scratch / "hour", 2)
             report["hour_on_two_workers"] = {k: v for k, v in hour.items() if k != "shas"}
-            report["hour_on_two_workers"]["s_per_216000_frames"] = round(hour["wall_s"] * HOUR_FRAMES / hour["frames"], 1)
-            report["hour_on_two_workers"]["bytes_per_216000_frames"] = int(hour["bytes"] * HOUR_FRAMES / hour["frames"])
+            scale = HOUR_FRAMES / hour["frames"]  # ~1 with --hour-minutes 60
+            report["hour_on_two_workers"]["s_per_216000_frames"] = round(hour["wall_s"] * scale, 1)
+            report["hour_on_two_workers"]["bytes_per_216000_frames"] = int(hour["bytes"] * scale)
     finally:
         ray.shutdown()
         if not args.out:
