@@ -36,7 +36,7 @@ import numpy as np
 import torch
 
 from estimator.rotations import quat_wxyz_to_matrix
-from sim.body.anatomy import IMU_NAMES, LANDMARK_NAMES, NUM_IMUS, NUM_LANDMARKS, ROOT_IMU_INDEX, imu_sites
+from sim.body.anatomy import LANDMARK_NAMES, NUM_IMUS, NUM_LANDMARKS, ROOT_IMU_INDEX, imu_sites
 from sim.body.skeleton import Skeleton
 from sim.errors import ConfigError
 from sim.frames import quat_to_matrix

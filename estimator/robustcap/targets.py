@@ -24,7 +24,7 @@ import torch
 
 from sim.body.skeleton import NUM_JOINTS, PARENTS
 from estimator.robustcap.features import heading_matrix
-from estimator.rotations import matrix_to_sixd, quat_wxyz_to_matrix, sixd_to_matrix
+from estimator.rotations import matrix_to_sixd, quat_wxyz_to_matrix
 
 
 def global_rotations(local: torch.Tensor, root: torch.Tensor) -> torch.Tensor:
