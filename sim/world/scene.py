@@ -186,9 +186,11 @@ class Scene:
 
 
 def _inside_box(point_m: np.ndarray, center_m, size_m, yaw_deg: float, margin_m: float) -> bool:
+    """Whether the point is within `margin_m` of the box, or of any of several box centres (N, 3)
+    of one size and yaw (a panel along its way)."""
     local = Rotation.from_euler("z", float(yaw_deg), degrees=True).inv().apply(np.asarray(point_m, float)
                                                                                 - np.asarray(center_m, float))
-    return bool(np.all(np.abs(local) <= np.asarray(size_m, float) / 2 + margin_m))
+    return bool(np.any(np.all(np.abs(local) <= np.asarray(size_m, float) / 2 + margin_m, axis=-1)))
 
 
 def occluder_around(scene: Scene, point_m, margin_m: float = CAMERA_CLEARANCE_M) -> str | None:
@@ -211,7 +213,7 @@ def occluder_around(scene: Scene, point_m, margin_m: float = CAMERA_CLEARANCE_M)
             path = np.linspace(0.0, 1.0, 51)[:, None]
             start, end = np.asarray(item.start_m, float), np.asarray(item.end_m, float)
             centres = start + path * (end - start)
-            hit = any(_inside_box(p, c, item.size_m, item.yaw_deg, margin_m) for c in centres)
+            hit = _inside_box(p, centres, item.size_m, item.yaw_deg, margin_m)
         if hit:
             return item.name
     return None
