@@ -400,6 +400,20 @@ def _previous(out_dir: Path, digest: str, spec, force: bool) -> tuple[dict[str, 
     return entries, runs
 
 
+def _other_software(runs: list[dict], who: dict) -> list[dict]:
+    """The earlier runs whose software (package versions, Python, commit) differs from this run's,
+    each once: kept shards may have been made by them."""
+    def key(run: dict) -> str:
+        return json.dumps([run.get("package_versions"), run.get("python"), run.get("commit")], sort_keys=True)
+
+    seen, out = {key(who)}, []
+    for run in runs:
+        if isinstance(run, dict) and key(run) not in seen:
+            seen.add(key(run))
+            out.append(run)
+    return out
+
+
 # ----------------------------------------------------------------------------------------------
 # The whole dataset
 
@@ -452,6 +466,7 @@ def make_dataset(spec, out_dir: str | os.PathLike, workers: int | None = None, a
         stats.cleaned = _clean_stale_temps(out_dir)
         old_entries, previous_runs = _previous(out_dir, digest, spec, force)
         who = created_by(command)
+        previous_runs = _other_software(previous_runs, who)
         entries: dict[str, dict] = {}
         todo: list[ShardTask] = []
         for task in tasks:
