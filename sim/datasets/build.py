@@ -527,6 +527,7 @@ def _run_tasks(spec, todo: list[ShardTask], existing: set[str], out_dir: Path, e
                 except ray.exceptions.RayError as exc:  # the task as a whole: a write failed, a worker died
                     cause = getattr(exc, "cause", None) or exc
                     stats.shard_errors.append({"file": task.file, "error": _error_text(cause)})
+                    sessions_done += len(task.session_indices)
                     save(stats.shard_errors)
                     continue
                 entry = result["entry"]
