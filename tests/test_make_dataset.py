@@ -233,3 +233,17 @@ def test_a_folder_another_run_is_writing_is_refused(tiny, tmp_path):
     with _FolderLock(tmp_path):  # as a second process would hold it
         with pytest.raises(ConfigError, match="another make_dataset run is writing it"):
             make_dataset(tiny, tmp_path, workers=1, progress=False)
+
+
+def test_a_shard_that_cannot_be_written_is_reported_and_the_rest_kept(made, tiny, tmp_path):
+    out = tmp_path / "blocked"
+    shutil.copytree(made.path.parent, out)
+    blocked = made.shards[1]["file"]
+    (out / blocked).unlink()
+    (out / blocked).mkdir()  # a folder where the shard file goes: its atomic replace fails
+    again = make_dataset(tiny, out, workers=2, progress=False)
+    assert [e["file"] for e in again.totals["shard_errors"]] == [blocked]
+    assert "IsADirectoryError" in again.totals["shard_errors"][0]["error"]
+    assert not again.complete and blocked not in [e["file"] for e in again.shards]
+    assert sorted(again.run.skipped) == sorted(e["file"] for e in made.shards if e["file"] != blocked)
+    assert load_manifest(out).totals["shard_errors"] == again.totals["shard_errors"]
