@@ -74,6 +74,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="simulated minutes of the long run (at 60 Hz: 216,000 frames for 60)")
     parser.add_argument("--sessions-per-shard", type=int, default=2,
                         help="shard size of the benchmark specs (small: the two workers stay busy to the end)")
+    parser.add_argument("--niceness", type=int, default=15,
+                        help="niceness of the Ray workers (Ray's default 15; 0: as the other jobs of a shared machine)")
     parser.add_argument("--skip-hour", action="store_true", help="only the 1 vs 2 worker throughput")
     parser.add_argument("--out", default=None, help="scratch folder (default: a temporary one, removed)")
     args = parser.parse_args(argv)
@@ -87,8 +89,11 @@ def main(argv: list[str] | None = None) -> int:
     scratch = Path(args.out) if args.out else Path(tempfile.mkdtemp(prefix="benchmark_dataset_"))
     report: dict = {"spec": args.spec, "cpus": os.cpu_count(), "load_before": [round(x, 2) for x in os.getloadavg()]}
     t0 = time.perf_counter()
+    # Ray runs its workers at niceness 15 (so that its own services stay responsive); on a machine
+    # shared with other jobs that measures the CPU they leave over. --niceness 0: on equal terms.
     ray.init(num_cpus=2, include_dashboard=False, runtime_env={"env_vars": dict(WORKER_ENV)},
-             logging_level="WARNING")
+             logging_level="WARNING", _system_config={"worker_niceness": args.niceness})
+    report["worker_niceness"] = args.niceness
     report["ray_start_s"] = round(time.perf_counter() - t0, 2)
     try:
         warm = sized(base, "warmup", 2, 1, seed=base.seed + 1)  # one session on each worker
