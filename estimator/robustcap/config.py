@@ -17,6 +17,15 @@ from sim.atomic import write_text_atomic
 from sim.errors import ConfigError
 
 NETWORKS = ("p1", "p2", "p3", "t1", "t2", "t3")
+# Variants that need their own weights, as config flags (the others, e.g. no_feedback_*, differ at run time only):
+# vision_only: P2/T3 see no IMU (their x_c part is zeros; P3's x_r part too), so pose comes from the camera alone;
+# no_dual_coordinate: the paper's "w/o dual coordinate" ablation, every network on camera-frame IMU inputs.
+VARIANTS: dict[str, dict[str, bool]] = {
+    "robustcap": {},
+    "vision_only": {"visual_uses_imu": False},
+    "no_dual_coordinate": {"dual_coordinate": False},
+}
+_VARIANT_DEFAULTS = {"dual_coordinate": True, "visual_uses_imu": True}
 
 
 @dataclass(frozen=True)
@@ -48,6 +57,9 @@ class RobustCapConfig:
     fk_weight: float = 100.0        # ... + 100 * FK-position MSE (FACTS.md section 1)
     occlusion_prob: float = 0.3     # per window and segment: zero the segment's keypoints (authors' masking)
     p3_on_predictions: bool = True  # P3 learns from the fused P1/P2 joints it will see, not the truth
+    # ablations (VARIANTS), read alike by training and by the online estimator
+    dual_coordinate: bool = True    # False: P1, T1, T2 and P3 take x_c for x_r; P1 and the fused joints in the camera frame
+    visual_uses_imu: bool = True    # False: P2 and T3 get zeros for x_c, P3 zeros for x_r; P3 takes P2's camera-frame joints
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -89,6 +101,31 @@ class RobustCapConfig:
 
     def hidden(self, net: str) -> int:
         return getattr(self, f"{net}_hidden")
+
+    def with_variant(self, name: str) -> "RobustCapConfig":
+        """This configuration with the flags of a trained variant (VARIANTS); ConfigError for another name."""
+        if name not in VARIANTS:
+            raise ConfigError(f"variant '{name}': unknown; trained variants are {', '.join(VARIANTS)}")
+        return dataclasses.replace(self, **VARIANTS[name])
+
+    @property
+    def variant(self) -> str | None:
+        """The name of the variant whose flags this configuration has (None: another combination)."""
+        for name, flags in VARIANTS.items():
+            if all(getattr(self, k) == v for k, v in {**_VARIANT_DEFAULTS, **flags}.items()):
+                return name
+        return None
+
+    @property
+    def p1_frame(self) -> str:
+        """Frame of P1's joints, of its init pose and of T1/T2's init pose: "root" or "camera"."""
+        return "root" if self.dual_coordinate else "camera"
+
+    @property
+    def p3_frame(self) -> str:
+        """Frame of P3's joint input and init pose: "root" only with both dual coordinates and IMU in
+        the visual networks (vision_only has no IMU to turn P2's camera-frame joints with)."""
+        return "root" if self.dual_coordinate and self.visual_uses_imu else "camera"
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)

@@ -242,6 +242,18 @@ def assemble_vision(x_c: torch.Tensor, kp_rel: torch.Tensor, kp_z1: torch.Tensor
             "t3_in": torch.cat([x_c, kp_z1.reshape(*lead, -1), conf], dim=-1)}
 
 
+def variant_imu_inputs(x_r: torch.Tensor, x_c: torch.Tensor, dual_coordinate: bool = True,
+                       visual_uses_imu: bool = True) -> dict[str, torch.Tensor]:
+    """The IMU part of each network's input under the variant flags (RobustCapConfig): `body` for
+    P1, T1 and T2 (x_r; x_c without dual coordinates), `p3` for P3's IMU part (as `body`; zeros
+    when the visual networks see no IMU, i.e. vision_only), `visual` for P2 and T3 (x_c; zeros
+    without IMU). Zeros rather than narrower layers: a zero input column gets no gradient, so the
+    networks cannot use it, and every variant keeps the same shapes and checkpoint layout."""
+    body = x_r if dual_coordinate else x_c
+    return {"body": body, "p3": body if visual_uses_imu else torch.zeros_like(body),
+            "visual": x_c if visual_uses_imu else torch.zeros_like(x_c)}
+
+
 def occlude_segments(kp_rel: torch.Tensor, kp_z1: torch.Tensor, conf: torch.Tensor, prob: float,
                      generator: torch.Generator) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """The authors' missing-keypoint augmentation: per window and landmark segment (SEGMENTS) with

@@ -7,6 +7,8 @@ No extra noise is added: the simulated IMU and detector signals carry their erro
 LSTM starts from its init network on the window's first true pose (PIP's practice); T3 from the
 first true root position. P3 learns from the fused P1/P2 joints (detached) it will see at run time
 (`p3_on_predictions`), not from the truth. The best validation weights are kept per network.
+The variant flags (`dual_coordinate`, `visual_uses_imu`) choose each network's IMU input and frames
+(`features.variant_imu_inputs`, `p3_joint_input`, `RobustCapConfig.p1_frame` / `p3_frame`).
 Checkpoints hold the configuration, the weights and a manifest (dataset manifest, seeds, commit).
 """
 
@@ -23,7 +25,7 @@ from sim.atomic import atomic_path
 from sim.errors import ConfigError
 from estimator.robustcap import losses
 from estimator.robustcap.config import NETWORKS, RobustCapConfig
-from estimator.robustcap.features import assemble_vision, occlude_segments, window_inputs
+from estimator.robustcap.features import assemble_vision, occlude_segments, variant_imu_inputs, window_inputs
 from estimator.robustcap.networks import RobustCapNetworks, camera_to_root, fuse_joints
 from estimator.robustcap.targets import window_targets
 
@@ -42,27 +44,43 @@ def batch_losses(model: RobustCapNetworks, window: dict[str, torch.Tensor],
     kp_rel, kp_z1, conf = x["kp_rel"], x["kp_z1"], x["conf"]
     if generator is not None and cfg.occlusion_prob > 0:
         kp_rel, kp_z1, conf = occlude_segments(kp_rel, kp_z1, conf, cfg.occlusion_prob, generator)
-    vision = assemble_vision(x["x_c"], kp_rel, kp_z1, conf)
+    imu = variant_imu_inputs(x["x_r"], x["x_c"], cfg.dual_coordinate, cfg.visual_uses_imu)
+    vision = assemble_vision(imu["visual"], kp_rel, kp_z1, conf)
     sigma = conf.mean(dim=-1)
-    first_root, first_cam = y["joints_root"][:, 0], y["joints_cam"][:, 0]
-    p1 = model.p1(x["x_r"], init=first_root)
-    p2 = model.p2(vision["p2_in"], init=first_cam)
+    joints = {"root": y["joints_root"], "camera": y["joints_cam"]}
+    p1_target, p3_joints_true = joints[cfg.p1_frame], joints[cfg.p3_frame]
+    first_p1, first_p3 = p1_target[:, 0], p3_joints_true[:, 0]
+    p1 = model.p1(imu["body"], init=first_p1)
+    p2 = model.p2(vision["p2_in"], init=y["joints_cam"][:, 0])
     C = window["imu_global_to_camera"].float()
     if cfg.p3_on_predictions:
-        fused = fuse_joints(sigma, p1.detach(), camera_to_root(p2.detach(), C, x["root_rot"]))
+        fused = p3_joint_input(cfg, sigma, p1.detach(), p2.detach(), C, x["root_rot"])
     else:
-        fused = y["joints_root"]
-    p3 = model.p3(torch.cat([fused, x["x_r"]], dim=-1), init=first_root)
-    t1 = model.t1(x["x_r"], init=first_root)
-    t2 = model.t2(x["x_r"], init=first_root)
+        fused = p3_joints_true
+    p3 = model.p3(torch.cat([fused, imu["p3"]], dim=-1), init=first_p3)
+    t1 = model.t1(imu["body"], init=first_p1)
+    t2 = model.t2(imu["body"], init=first_p1)
     t3 = model.t3(vision["t3_in"], init=y["root_pos_cam_m"][:, 0])
     rot, fk = losses.rotation_losses(p3, y["rot6d"], y["bone_offsets_m"], y["joints_root"])
     return {
-        "p1": losses.joint_loss(p1, y["joints_root"]), "p2": losses.joint_loss(p2, y["joints_cam"]),
+        "p1": losses.joint_loss(p1, p1_target), "p2": losses.joint_loss(p2, y["joints_cam"]),
         "p3_rot": cfg.rotation_weight * rot, "p3_fk": cfg.fk_weight * fk,
         "t1": losses.contact_loss(t1, y["contact"]), "t2": losses.vector_loss(t2, y["root_vel_root_mps"]),
         "t3": losses.vector_loss(t3, y["root_pos_cam_m"]),
     }
+
+
+def p3_joint_input(config: RobustCapConfig, sigma: torch.Tensor, joints_p1: torch.Tensor, joints_p2_cam: torch.Tensor,
+                   imu_global_to_camera: torch.Tensor, root_rot: torch.Tensor) -> torch.Tensor:
+    """P3's joint input (B, W, 69) in `config.p3_frame` from P1's joints (in `config.p1_frame`) and
+    P2's camera-frame joints: the fusion by sigma in the root frame (robustcap: P2 turned by the
+    calibration and the IMU root), in the camera frame without dual coordinates, and P2's joints
+    alone when the visual networks see no IMU (vision_only: no P1, no IMU root to turn them with)."""
+    if not config.visual_uses_imu:
+        return joints_p2_cam
+    if not config.dual_coordinate:
+        return fuse_joints(sigma, joints_p1, joints_p2_cam)
+    return fuse_joints(sigma, joints_p1, camera_to_root(joints_p2_cam, imu_global_to_camera, root_rot))
 
 
 def net_losses(loss: dict[str, float]) -> dict[str, float]:

@@ -1,0 +1,291 @@
+#!/usr/bin/env python
+"""Train the RobustCap networks of one variant on a simulated dataset and write the weights with a manifest.
+
+    python scripts/train.py                                   # data/default (made first if missing), default config
+    python scripts/train.py --variant vision_only --out estimator/weights/vision_only.pt
+    python scripts/train.py --quick --dataset /tmp/tiny --out /tmp/w.pt    # tiny dataset + tiny networks, seconds
+
+The dataset folder is made first (sim.datasets.build.make_dataset with --spec, on Ray) when it has
+no complete manifest. Training reads the train split as a seeded stream of windows
+(estimator.robustcap.data.training_batches), validates on a fixed subset of the val split every
+`val_every` steps, keeps the best validation weights per network, and writes NAME.pt (configuration,
+weights, manifest) and NAME.json (the manifest) atomically at every validation ("complete": false
+until the end). Non-commercial clips (the Bandai motions) must not be in the train split: the
+dataset spec refuses them and this script checks the dataset's spec again and records every motion
+source's licence. Same dataset, seed, config and --threads give the same weights (deterministic
+torch on the CPU). Exit status: 0 done; 2 bad input (one line on stderr); 130 interrupted (the last
+checkpoint stays). See docs/ESTIMATORS.md, "Training".
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import dataclasses
+import hashlib
+import json
+import math
+import os
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from sim.errors import ConfigError, DatasetError, TestbedError  # noqa: E402
+
+EXIT_OK, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 2, 130
+DEFAULT_SPEC, QUICK_SPEC = ROOT / "examples/datasets/default.yaml", ROOT / "examples/datasets/tiny.yaml"
+VARIANT_NAMES = ("robustcap", "vision_only", "no_dual_coordinate")
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """argparse whose errors are one line `error: ...` on stderr (exit 2), not the usage block."""
+
+    def error(self, message: str):  # noqa: D401 - argparse's hook
+        self.exit(EXIT_BAD_INPUT, f"error: {message} (see --help)\n")
+
+
+def _int_at_least(lo: int):
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+        if value < lo:
+            raise argparse.ArgumentTypeError(f"{value} must be >= {lo}")
+        return value
+    return parse
+
+
+def parse_args(argv: list[str] | None) -> argparse.Namespace:
+    p = OneLineParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--dataset", type=Path, default=None,
+                   help="dataset folder (default data/default; --quick: data/tiny); made from --spec when incomplete")
+    p.add_argument("--spec", type=Path, default=None,
+                   help="dataset spec to make it from (default examples/datasets/default.yaml; --quick: tiny.yaml)")
+    p.add_argument("--config", default=None, help="default, quick, or a JSON file of RobustCapConfig settings")
+    p.add_argument("--variant", default="robustcap", choices=VARIANT_NAMES)
+    p.add_argument("--out", type=Path, default=None,
+                   help="weights file NAME.pt (NAME.json beside it; default estimator/weights/VARIANT.pt, "
+                        "--quick: data/quick/VARIANT.pt)")
+    p.add_argument("--steps", type=_int_at_least(1), default=None, help="training steps (default: the config's)")
+    p.add_argument("--seed", type=_int_at_least(0), default=0, help="seed of weights, augmentation and data order")
+    p.add_argument("--threads", type=_int_at_least(1), default=1, help="torch CPU threads (default 1)")
+    p.add_argument("--workers", type=_int_at_least(1), default=None,
+                   help="Ray workers when the dataset is made (default 2; --quick: 1)")
+    p.add_argument("--val-windows", type=_int_at_least(1), default=None,
+                   help="windows of the fixed validation subset (default 256; --quick: 32)")
+    p.add_argument("--time-limit-s", type=float, default=None,
+                   help="stop training after this many seconds (validated and saved as at the end)")
+    p.add_argument("--quick", action="store_true", help="tiny dataset (tiny.yaml) and tiny networks: seconds")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    args = p.parse_args(argv)
+    if args.out is not None and args.out.suffix != ".pt":
+        p.error(f"--out {args.out}: the weights file must end in .pt (its manifest is NAME.json beside it)")
+    if args.config not in (None, "default", "quick") and not Path(args.config).is_file():
+        p.error(f"--config {args.config}: no such file (give default, quick or a .json file of RobustCapConfig settings)")
+    if args.time_limit_s is not None and not (math.isfinite(args.time_limit_s) and args.time_limit_s > 0):
+        p.error(f"--time-limit-s {args.time_limit_s}: give a number of seconds > 0")
+    args.spec_given = args.spec is not None
+    args.spec = args.spec or (QUICK_SPEC if args.quick else DEFAULT_SPEC)
+    args.dataset = args.dataset or ROOT / ("data/tiny" if args.quick else "data/default")
+    args.out = args.out or ROOT / ("data/quick" if args.quick else "estimator/weights") / f"{args.variant}.pt"
+    args.workers = args.workers or (1 if args.quick else 2)
+    args.val_windows = args.val_windows or (32 if args.quick else 256)
+    return args
+
+
+def load_config(args):
+    from estimator.robustcap.config import RobustCapConfig
+
+    name = args.config or ("quick" if args.quick else "default")
+    if name == "default":
+        cfg = RobustCapConfig.default()
+    elif name == "quick":
+        cfg = RobustCapConfig.quick()
+    elif name.endswith(".json"):
+        cfg = RobustCapConfig.load(name)
+    else:
+        raise ConfigError(f"--config {name}: give default, quick or a .json file of RobustCapConfig settings")
+    cfg = dataclasses.replace(cfg, seed=args.seed, train_steps=args.steps or cfg.train_steps)
+    return cfg.with_variant(args.variant)
+
+
+def ensure_dataset(args):
+    """The dataset's manifest: the folder's own when complete (and of --spec when --spec was given),
+    else made (or resumed) from --spec with make_dataset."""
+    from sim.datasets.build import MANIFEST_NAME, load_manifest, make_dataset
+    from sim.datasets.spec import load_dataset_spec, spec_hash
+
+    path = args.dataset / MANIFEST_NAME
+    if path.is_file():
+        manifest = load_manifest(path)
+        if manifest.complete and not args.spec_given:
+            return manifest
+        if manifest.complete and manifest.data["spec_hash"] == spec_hash(load_dataset_spec(args.spec)):
+            return manifest
+    spec = load_dataset_spec(args.spec)
+    print(f"making dataset '{spec.name}' in {args.dataset} from {args.spec} ({args.workers} workers)", file=sys.stderr)
+    manifest = make_dataset(spec, args.dataset, workers=args.workers, progress=not args.quiet,
+                            command=[sys.executable, *sys.argv])
+    if not manifest.complete:
+        raise DatasetError(f"dataset '{args.dataset}': incomplete after make_dataset "
+                           f"(shard errors: {manifest.totals['shard_errors']}); run the command again")
+    return manifest
+
+
+def source_licences(spec_dict: dict) -> list[dict]:
+    """Every motion source of the dataset's spec with its licence and clips per split; a ConfigError
+    when a non-commercial clip (CC BY-NC, e.g. the Bandai motions) is in the train split, whatever
+    the spec allows: weights trained here may ship."""
+    from sim.datasets.spec import SPLITS, DatasetSpec, FileSource, clip_licence, source_clips
+
+    spec = DatasetSpec.from_dict(spec_dict, "dataset manifest spec")
+    out = []
+    for k, source in enumerate(spec.motions.sources):
+        if not isinstance(source, FileSource):
+            out.append({"source": k, "kind": "procedural", "licence": "procedural motions of this project",
+                        "noncommercial": False, "weight": source.weight})
+            continue
+        clips, noncommercial, origins = {}, {}, set()
+        for split in SPLITS:
+            rels = source_clips(source, split, spec.motions.split_fractions)
+            clips[split] = len(rels)
+            flags = [clip_licence(source, rel) for rel in rels]
+            origins.update(origin for origin, _ in flags)
+            noncommercial[split] = sum(nc for _, nc in flags)
+        if noncommercial["train"]:
+            raise ConfigError(f"dataset spec source {k} ({source.files}): {noncommercial['train']} clip(s) under a "
+                              f"non-commercial licence in the train split; train only on commercially usable motions")
+        out.append({"source": k, "kind": "files", "files": source.files, "licence": sorted(origins),
+                    "noncommercial": any(noncommercial.values()), "clips": clips,
+                    "noncommercial_clips": noncommercial, "weight": source.weight})
+    return out
+
+
+def dataset_record(args, manifest) -> dict:
+    d = manifest.data
+    return {"path": str(args.dataset.resolve()), "name": d["name"], "spec_hash": d["spec_hash"],
+            "spec": d["spec"], "created_by": d.get("created_by"),
+            "totals": {k: d["totals"][k] for k in ("sessions", "frames", "camera_frames", "duration_s", "bytes",
+                                                    "failed_sessions", "per_split") if k in d["totals"]},
+            "shards": [{"file": s["file"], "split": s["split"], "sha256": s["sha256"], "sessions": s["sessions"],
+                        "frames": s["frames"]} for s in d["shards"]]}
+
+
+def sha256_file(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def save(args, trainer, manifest: dict) -> None:
+    """The best weights so far (per network) into NAME.pt, then NAME.json, both atomically."""
+    from estimator.robustcap.training import save_checkpoint
+    from sim.atomic import write_text_atomic
+
+    best = copy.deepcopy(trainer.model)
+    for name, state in trainer.best_state.items():
+        best.nets[name].load_state_dict(state)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    save_checkpoint(args.out, best, manifest)
+    record = dict(manifest, weights={"file": args.out.name, "sha256": sha256_file(args.out),
+                                     "bytes": args.out.stat().st_size})
+    write_text_atomic(args.out.with_suffix(".json"), json.dumps(record, indent=2) + "\n")
+
+
+def train(args) -> dict:
+    import torch
+    from tqdm import tqdm
+
+    from estimator.robustcap.data import training_batches, validation_batches
+    from estimator.robustcap.training import LOSS_NAMES, Trainer, net_losses, training_manifest
+
+    start = time.perf_counter()
+    torch.set_num_threads(args.threads)
+    torch.use_deterministic_algorithms(True)
+    cfg = load_config(args)
+    dataset = ensure_dataset(args)
+    licences = source_licences(dataset.data["spec"])
+    data_start = time.perf_counter()
+    batches = training_batches(args.dataset, "train", cfg, seed=args.seed)
+    val = validation_batches(args.dataset, cfg, args.val_windows)
+    trainer = Trainer(cfg)
+    from sim.datasets.build import created_by
+
+    who = created_by([sys.executable, *sys.argv])  # at the start: the commit the run was made from
+    base = dict(variant=args.variant, seeds={"seed": args.seed, "config_seed": cfg.seed, "reader_seed": args.seed},
+                threads=args.threads, licences=licences, validation={"split": "val", "windows": sum(
+                    len(b["time_s"]) for b in val)}, steps_planned=cfg.train_steps)
+    dataset_info = dataset_record(args, dataset)
+    log: list[dict] = []
+    acc, n, frames = dict.fromkeys(LOSS_NAMES, 0.0), 0, 0
+    train_start = time.perf_counter()
+    stopped = None
+    bar = tqdm(total=cfg.train_steps, disable=args.quiet, unit="step", dynamic_ncols=True, file=sys.stderr)
+    try:
+        for step in range(1, cfg.train_steps + 1):
+            window = next(batches)
+            loss = trainer.train_step(window)
+            frames += int(window["time_s"].numel())
+            for k, v in loss.items():
+                acc[k] += v
+            n += 1
+            bar.update(1)
+            bar.set_postfix({k: f"{v:.3g}" for k, v in net_losses(loss).items()}, refresh=False)
+            over_time = args.time_limit_s is not None and time.perf_counter() - start > args.time_limit_s
+            if step % cfg.val_every == 0 or step == cfg.train_steps or over_time:
+                v = trainer.evaluate(val)
+                elapsed = time.perf_counter() - train_start
+                entry = {"step": step, "train": {k: a / n for k, a in acc.items()}, "val": v,
+                         "improved": trainer.keep_best(v), "elapsed_s": round(elapsed, 2),
+                         "frames_per_s": round(frames / max(elapsed, 1e-9), 1)}
+                log.append(entry)
+                acc, n = dict.fromkeys(LOSS_NAMES, 0.0), 0
+                bar.write(f"step {step} ({elapsed:.0f} s, {entry['frames_per_s']:.0f} frames/s): "
+                          + "train " + " ".join(f"{k} {x:.4g}" for k, x in net_losses(entry["train"]).items())
+                          + " | val " + " ".join(f"{k} {x:.4g}" for k, x in net_losses(v).items()), file=sys.stderr)
+                done = step == cfg.train_steps or over_time
+                if over_time and step < cfg.train_steps:
+                    stopped = f"time limit of {args.time_limit_s} s reached after {step} steps"
+                info = training_manifest(cfg, None, command=[sys.executable, *sys.argv], **base,
+                                         complete=done, stopped=stopped, steps_done=step, log=log,
+                                         best_val=trainer.best_val, final_train=log[-1]["train"],
+                                         final_val=v, wall_s=round(time.perf_counter() - start, 2),
+                                         data_setup_s=round(train_start - data_start, 2),
+                                         train_s=round(elapsed, 2), frames_trained=frames,
+                                         frames_per_s=entry["frames_per_s"])
+                info["dataset_manifest"], info["created_by"] = dataset_info, who
+                save(args, trainer, info)
+                if done:
+                    break
+    finally:
+        bar.close()
+    trainer.load_best()
+    return info
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    try:
+        info = train(args)
+    except TestbedError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print(f"interrupted: the last checkpoint (best weights at the last validation) is {args.out}", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    print(json.dumps({"out": str(args.out), "manifest": str(args.out.with_suffix(".json")),
+                      "variant": info["variant"], "steps": info["steps_done"], "complete": info["complete"],
+                      "stopped": info["stopped"], "wall_s": info["wall_s"], "frames_per_s": info["frames_per_s"],
+                      "best_val": info["best_val"]}, indent=2))
+    return EXIT_OK
+
+
+if __name__ == "__main__":
+    sys.exit(main())

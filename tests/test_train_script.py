@@ -1,0 +1,115 @@
+"""scripts/train.py end to end: the tiny dataset made by make_dataset (Ray, one worker) inside the
+script, quick networks trained for a few dozen steps, weights and manifest written, the same seed
+giving the same weights in another process, a variant, and bad arguments refused in one line."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+
+ROOT = Path(__file__).resolve().parents[1]
+SCRIPT = ROOT / "scripts" / "train.py"
+STEPS = 20
+ENV = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "MUJOCO_GL": "egl"}
+
+
+def run(*args: str, timeout: float = 240) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, str(SCRIPT), *args], cwd=ROOT, env=ENV, capture_output=True,
+                          text=True, timeout=timeout)
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    """One quick run that makes the tiny dataset first (no manifest in the folder yet)."""
+    tmp = tmp_path_factory.mktemp("train")
+    proc = run("--quick", "--dataset", str(tmp / "tiny"), "--out", str(tmp / "w.pt"), "--steps", str(STEPS),
+               "--quiet")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return tmp, proc
+
+
+def test_quick_run_writes_weights_and_manifest(trained):
+    from estimator.robustcap.training import load_checkpoint
+    from estimator.robustcap.features import window_inputs
+    from sim.datasets.build import load_manifest
+
+    tmp, proc = trained
+    summary = json.loads(proc.stdout)
+    assert summary["complete"] and summary["steps"] == STEPS
+    info = json.loads((tmp / "w.json").read_text())
+    dataset = load_manifest(tmp / "tiny")
+    assert dataset.complete
+    assert info["dataset_manifest"]["spec_hash"] == dataset.data["spec_hash"]
+    assert [s["sha256"] for s in info["dataset_manifest"]["shards"]] == [s["sha256"] for s in dataset.shards]
+    for key in ("config", "seeds", "created_by", "command", "wall_s", "final_train", "best_val", "log", "licences",
+                "variant", "weights"):
+        assert key in info, key
+    assert info["variant"] == "robustcap" and info["config"]["train_steps"] == STEPS
+    assert set(info["created_by"]["package_versions"]) >= {"torch", "numpy", "mujoco"}
+    assert info["licences"] == [{"source": 0, "kind": "procedural", "licence": "procedural motions of this project",
+                                 "noncommercial": False, "weight": 1.0}]
+    assert sorted(info["best_val"]) == ["p1", "p2", "p3", "t1", "t2", "t3"]
+    assert all(math.isfinite(v) and v >= 0 for v in info["best_val"].values())
+    assert [e["step"] for e in info["log"]] == [STEPS]
+    model, manifest = load_checkpoint(tmp / "w.pt")
+    assert manifest["steps_done"] == STEPS and model.config.p1_hidden == 32
+    # the loaded networks give finite outputs on a validation window of the dataset
+    from estimator.robustcap.data import validation_batches
+
+    batch = validation_batches(tmp / "tiny", model.config, max_windows=2)[0]
+    x = window_inputs(batch)
+    with torch.no_grad():
+        out = model.p1(x["x_r"]), model.p2(x["p2_in"]), model.t3(x["t3_in"])
+    assert all(torch.isfinite(o).all() for o in out)
+
+
+def train_in_process(*args: str) -> int:
+    """scripts/train.py's main in this process (its imports are loaded already), leaving torch's
+    thread count and deterministic flag as they were."""
+    spec = importlib.util.spec_from_file_location("train_script", SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    threads, deterministic = torch.get_num_threads(), torch.are_deterministic_algorithms_enabled()
+    try:
+        return module.main(list(args))
+    finally:
+        torch.set_num_threads(threads)
+        torch.use_deterministic_algorithms(deterministic)
+
+
+def test_same_seed_gives_the_same_weights_and_a_variant_trains(trained, capsys):
+    tmp, _ = trained
+    assert train_in_process("--quick", "--dataset", str(tmp / "tiny"), "--out", str(tmp / "again.pt"),
+                            "--steps", str(STEPS), "--quiet") == 0
+    a = torch.load(tmp / "w.pt", weights_only=True)["state_dict"]
+    b = torch.load(tmp / "again.pt", weights_only=True)["state_dict"]
+    assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)  # another process, the same bits
+    assert train_in_process("--quick", "--dataset", str(tmp / "tiny"), "--out", str(tmp / "seed1.pt"), "--steps", "3",
+                            "--seed", "1", "--variant", "vision_only", "--quiet") == 0
+    info = json.loads((tmp / "seed1.json").read_text())
+    assert info["variant"] == "vision_only" and info["config"]["visual_uses_imu"] is False
+    c = torch.load(tmp / "seed1.pt", weights_only=True)["state_dict"]
+    assert not torch.equal(a["nets.p1.inp.weight"], c["nets.p1.inp.weight"])  # another seed, other weights
+    assert '"variant": "vision_only"' in capsys.readouterr().out  # the summary on stdout
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--steps", "0"], "--steps"),
+    (["--variant", "imu_only"], "--variant"),
+    (["--out", "w.npz"], ".pt"),
+    (["--config", "nosuch.json", "--quick"], "nosuch.json"),
+])
+def test_bad_arguments_are_one_line_errors(tmp_path, args, message):
+    proc = run("--dataset", str(tmp_path / "none"), *args, timeout=60)
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error:") and message in lines[0], proc.stderr
+    assert not (tmp_path / "none").exists()
