@@ -10,6 +10,7 @@ from estimator.registry import make, names, register, unregister
 from estimator.run import EstimateSequence, causal_steps, run_estimator
 from estimator.check import EstimatorCheckError, check_estimator
 from estimator import baselines  # noqa: F401  (registers the baselines)
+from estimator import robustcap  # noqa: F401,E402  (registers robustcap and its variants)
 
 __all__ = ["CameraFrame", "Diagnostics", "Estimate", "EstimateSequence", "Estimator", "EstimatorCheckError",
            "ImuSample", "RigInfo", "causal_steps", "check_estimator", "make", "names", "register",
