@@ -137,21 +137,25 @@ def ensure_dataset(args):
 
 
 def source_licences(spec_dict: dict) -> list[dict]:
-    """Every motion source of the dataset's spec with its licence and clips per split; a ConfigError
-    when a non-commercial clip (CC BY-NC, e.g. the Bandai motions) is in the train split, whatever
-    the spec allows: weights trained here may ship."""
-    from sim.datasets.spec import SPLITS, DatasetSpec, FileSource, clip_licence, source_clips
+    """Every motion source of the dataset's spec (the manifest's `spec`, read source by source so
+    that a dataset made by an older spec format still reads) with its licence and clips per split;
+    a ConfigError when a non-commercial clip (CC BY-NC, e.g. the Bandai motions) is in the train
+    split, whatever the spec allows: weights trained here may ship."""
+    from sim.datasets.spec import SPLITS, FileSource, clip_licence, source_clips
 
-    spec = DatasetSpec.from_dict(spec_dict, "dataset manifest spec")
+    motions = spec_dict.get("motions", {})
+    fractions = motions.get("split_fractions", {})
+    fields = {f.name for f in dataclasses.fields(FileSource)}
     out = []
-    for k, source in enumerate(spec.motions.sources):
-        if not isinstance(source, FileSource):
+    for k, raw in enumerate(motions.get("sources", [])):
+        if "files" not in raw:
             out.append({"source": k, "kind": "procedural", "licence": "procedural motions of this project",
-                        "noncommercial": False, "weight": source.weight})
+                        "noncommercial": False, "weight": raw.get("weight", 1.0)})
             continue
+        source = FileSource(**{key: value for key, value in raw.items() if key in fields})
         clips, noncommercial, origins = {}, {}, set()
         for split in SPLITS:
-            rels = source_clips(source, split, spec.motions.split_fractions)
+            rels = source_clips(source, split, fractions) if source.weight > 0 else ()
             clips[split] = len(rels)
             flags = [clip_licence(source, rel) for rel in rels]
             origins.update(origin for origin, _ in flags)

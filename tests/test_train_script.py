@@ -113,3 +113,60 @@ def test_bad_arguments_are_one_line_errors(tmp_path, args, message):
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("error:") and message in lines[0], proc.stderr
     assert not (tmp_path / "none").exists()
+
+
+def _loss_change(config, batch, changed):
+    """Per-loss absolute change when the batch's entries are replaced by `changed` (same weights, no augmentation)."""
+    from estimator.robustcap.networks import RobustCapNetworks
+    from estimator.robustcap.training import batch_losses
+
+    torch.manual_seed(0)
+    model = RobustCapNetworks(config).eval()
+    with torch.no_grad():
+        base = batch_losses(model, batch)
+        other = batch_losses(model, {**batch, **changed})
+    return {k: abs(float(other[k] - base[k])) for k in base}
+
+
+def _turned_imu_frame(batch, angle_rad: float = 0.5) -> dict:
+    """The IMU global frame turned about vertical: orientations and accelerations turned, the
+    calibration turned back (the same physical rig), so only features that carry the IMU frame's
+    heading change: x_r is heading-invariant, x_c is not... unless the calibration compensates."""
+    c, s = math.cos(angle_rad / 2), math.sin(angle_rad / 2)
+    w, x, y, z = batch["imu_orientation"].unbind(-1)
+    q = torch.stack([c * w - s * z, c * x - s * y, c * y + s * x, c * z + s * w], dim=-1)  # Rz(angle) * q
+    Rz = torch.tensor([[math.cos(angle_rad), -math.sin(angle_rad), 0.0],
+                       [math.sin(angle_rad), math.cos(angle_rad), 0.0], [0.0, 0.0, 1.0]])
+    return {"imu_orientation": q, "imu_free_accel_mps2": batch["imu_free_accel_mps2"] @ Rz.T}
+
+
+def test_variant_flags_choose_the_inputs_and_frames(trained):
+    from estimator.robustcap.config import RobustCapConfig
+    from estimator.robustcap.data import validation_batches
+    from estimator.robustcap.features import window_inputs, variant_imu_inputs
+    from sim.errors import ConfigError
+
+    tmp, _ = trained
+    quick = RobustCapConfig.quick()
+    vision, nodual = quick.with_variant("vision_only"), quick.with_variant("no_dual_coordinate")
+    assert (quick.variant, vision.variant, nodual.variant) == ("robustcap", "vision_only", "no_dual_coordinate")
+    assert (quick.p1_frame, quick.p3_frame, nodual.p1_frame, nodual.p3_frame, vision.p1_frame, vision.p3_frame) == (
+        "root", "root", "camera", "camera", "root", "camera")
+    with pytest.raises(ConfigError, match="imu_only"):
+        quick.with_variant("imu_only")
+    x_r, x_c = torch.randn(2, 5, 72), torch.randn(2, 5, 72)
+    v = variant_imu_inputs(x_r, x_c, visual_uses_imu=False)
+    assert v["body"] is x_r and not v["visual"].any() and not v["p3"].any()
+    assert variant_imu_inputs(x_r, x_c, dual_coordinate=False)["body"] is x_c
+    batch = validation_batches(tmp / "tiny", quick, max_windows=4)[0]
+    turned = _turned_imu_frame(batch)  # x_r unchanged, x_c changed (the calibration is left as it was)
+    a, b = window_inputs(batch), window_inputs({**batch, **turned})
+    assert torch.allclose(a["x_r"], b["x_r"], atol=1e-5) and (a["x_c"] - b["x_c"]).abs().max() > 0.05
+    robust, blind, camera = (_loss_change(c, batch, turned) for c in (quick, vision, nodual))
+    assert robust["p2"] > 1e-6 and robust["t3"] > 1e-6 and robust["p1"] < 1e-5
+    assert blind["p2"] == 0.0 and blind["t3"] == 0.0 and blind["p3_rot"] == 0.0  # vision_only sees no IMU
+    assert camera["p1"] > 1e-6 and camera["t1"] > 1e-6 and camera["p3_rot"] > 1e-6  # no_dual_coordinate: on x_c
+    # no_dual_coordinate: P1's target is in the camera frame (moves with the true camera), robustcap's is not
+    tilt = torch.tensor([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
+    cam = {"camera_rotation_cam_to_world": batch["camera_rotation_cam_to_world"] @ tilt}
+    assert _loss_change(nodual, batch, cam)["p1"] > 1e-6 and _loss_change(quick, batch, cam)["p1"] == 0.0
