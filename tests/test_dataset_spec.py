@@ -14,9 +14,14 @@ import pytest
 import yaml
 
 from sim.capture.spec import SessionSpec
-from sim.datasets.sampling import camera_placement, motion_clip_id, sample_session, session_spec
+from sim.capture.session import simulate_spec
+from sim.datasets.sampling import (camera_placement, leave_view_request, motion_clip_id, out_of_view_s, sample_session,
+                                   session_spec)
 from sim.datasets.spec import SPLITS, DatasetSpec, load_dataset_spec, spec_hash, split_of
 from sim.errors import ConfigError
+from sim.motions.io.bvh import write_bvh
+from sim.motions.procedural.library import parse_sequence_items, sequence
+from sim.sensors.labels import PHASES
 from sim.frames import look_at_rotation
 from sim.world.camera import WORLD_UP, PinholeCamera
 
@@ -53,7 +58,8 @@ def test_default_and_eval_specs_load(shared_motions):
     default = load_dataset_spec(EXAMPLES / "default.yaml")
     assert DatasetSpec.from_dict(default.to_dict()) == default
     ids = {s: {motion_clip_id(default, s, i) for i in range(default.sessions(s))} for s in SPLITS}
-    assert any(i.startswith("file:cmu_cc/") for i in ids["train"])  # the CMU clips are used when present
+    # the CMU clips are used when present; clip ids name the folder as the spec writes it
+    assert any(i.startswith("file:../../../shared/motions/cmu_cc/") for i in ids["train"])
     assert not any("bandai" in i for v in ids.values() for i in v)
     for a in SPLITS:
         for b in SPLITS:
@@ -61,7 +67,7 @@ def test_default_and_eval_specs_load(shared_motions):
                 assert not ids[a] & ids[b], (a, b)
     bandai = load_dataset_spec(EXAMPLES / "bandai_eval.yaml")
     assert bandai.sessions("train") == 0 and bandai.sessions("test") > 0
-    assert motion_clip_id(bandai, "test", 0).startswith("file:bandai/")
+    assert motion_clip_id(bandai, "test", 0).startswith("file:../../../shared/motions/bandai/")
 
 
 def test_default_without_shared_motions_skips_optional_sources(tmp_path):
@@ -182,6 +188,10 @@ def _bvh(path: Path) -> None:
                     "Frames: 2\nFrame Time: 0.0333333\n0 90 0 0 0 0\n0 90 0 0 0 0\n", encoding="utf-8")
 
 
+def _families(data: dict, families: dict) -> None:
+    data["motions"]["sources"][0]["procedural"]["families"] = families
+
+
 @pytest.mark.parametrize("edit, words", [
     (lambda d: d.update(colour="red"), "colour: unknown key"),
     (lambda d: d["cameras"].update(zoom=2), "cameras.zoom: unknown key"),
@@ -207,6 +217,20 @@ def _bvh(path: Path) -> None:
     (lambda d: d["faults"].update(darkness={"params": {"level": [0, 2]}}), "params.level: 2 is above"),
     (lambda d: d["faults"].update(camera_off={"params": {"level": 0}}), "params.level: unknown parameter"),
     (lambda d: d.update(version=2), "version: 2"),
+    (lambda d: _families(d, {"walk": {"weight": 1, "params": {"colour": [1, 2]}}}),
+     "procedural.params.walk.colour: unknown parameter; family 'walk' takes speed_mps, step_length_m, turn_rate_dps"),
+    (lambda d: _families(d, {"walk": {"params": {"speed_mps": [0.9, 9.0]}}}), "procedural.params.walk: at"),
+    (lambda d: _families(d, {"walk": {"params": {"speed_mps": []}}}), "params.walk.speed_mps: empty range"),
+    (lambda d: _families(d, {"walk": {"weight": 1, "colour": 1}}), "families.walk.colour: unknown key"),
+    (lambda d: d["motions"]["sources"][0]["procedural"].update(params={"jog": {"speed_mps": 2}}),
+     "params.jog: 'jog' is not one of the families"),
+    (lambda d: d["cameras"].update(focal_px=[400, 600]), "cameras.focal_px: give one of"),
+    (lambda d: (d["cameras"].pop("fov_deg"), d["cameras"].update(focal_px=[50, 600])),
+     "cameras.focal_px: at 640x480 focal lengths 50..600 px give a field of view"),
+    (lambda d: d["cameras"].update(principal_offset_px=[-200, 0]), "cameras.principal_offset_px: an offset of 200"),
+    (lambda d: d["cameras"].update(aspect_ratio=[0.2, 1]), "cameras.aspect_ratio: 0.2 is below"),
+    (lambda d: d["faults"].update(leave_view={"rate_per_min": -1}), "leave_view.rate_per_min: -1 is outside"),
+    (lambda d: d["faults"].update(leave_view={"duration_s": [0, 2]}), "leave_view.duration_s: 0 is below"),
 ])
 def test_bad_specs_are_refused_naming_file_key_and_problem(tmp_path, edit, words):
     data = _tiny_data()
@@ -258,3 +282,92 @@ def test_bandai_clips_refused_for_training(shared_motions, tmp_path):
     data["motions"]["sources"] = [{"files": str(shared_motions / "bandai"), "rig": "bandai"}]
     with pytest.raises(ConfigError, match=r"non-commercial licence .*bandai/LICENSE"):
         load_dataset_spec(_write(tmp_path, data))
+
+
+def test_family_parameter_ranges_are_drawn_into_the_sequence(tmp_path):
+    data = _tiny_data()
+    data["splits"] = {"train": 6}
+    _families(data, {"walk": {"weight": 2, "params": {"speed_mps": [0.9, 1.6], "turn_rate_dps": [-10, 10]}},
+                     "side_step": {"params": {"direction": {"choice": ["left", "right"]}}}, "idle": 1})
+    spec = load_dataset_spec(_write(tmp_path, data))
+    assert DatasetSpec.from_dict(spec.to_dict()) == spec  # canonical form: procedural.params
+    assert spec.to_dict()["motions"]["sources"][0]["procedural"]["params"]["walk"]["speed_mps"] == [0.9, 1.6]
+    seen = set()
+    for index in range(spec.sessions("train")):
+        session = session_spec(spec, "train", index)
+        (name, _, params), = parse_sequence_items(session.motion.procedural)
+        seen.add(name)
+        if name == "walk":
+            assert set(params) == {"speed_mps", "turn_rate_dps"}
+            assert 0.9 <= params["speed_mps"] <= 1.6 and -10 <= params["turn_rate_dps"] <= 10
+        elif name == "side_step":
+            assert params["direction"] in ("left", "right")
+        else:
+            assert params == {}
+    assert "walk" in seen
+    session, motion = next(sample_session(spec, "train", i) for i in range(6)
+                           if "speed_mps" in session_spec(spec, "train", i).motion.procedural)
+    assert motion.source["params"][0]["speed_mps"] == parse_sequence_items(session.motion.procedural)[0][2]["speed_mps"]
+    plain = load_dataset_spec(TINY)
+    assert "params" not in plain.to_dict()["motions"]["sources"][0]["procedural"]  # short form: as before
+
+
+def test_intrinsics_from_focal_length_and_principal_offset(tmp_path):
+    data = _tiny_data()
+    data["splits"] = {"train": 4}
+    data["cameras"].pop("fov_deg")
+    data["cameras"].update(focal_px=[400, 700], aspect_ratio=[0.95, 1.05], principal_offset_px=[-8, 8],
+                           distortion={"k1": [-0.05, 0.0]})
+    spec = load_dataset_spec(_write(tmp_path, data))
+    assert spec.cameras.fov_deg is None and DatasetSpec.from_dict(spec.to_dict()) == spec
+    centres = []
+    for index in range(spec.sessions("train")):
+        cam = session_spec(spec, "train", index).scene.cameras[0]
+        fx, fy, cx, cy = cam.K[0, 0], cam.K[1, 1], cam.K[0, 2], cam.K[1, 2]
+        assert 400 <= fx <= 700 and 0.95 <= fy / fx <= 1.05
+        assert abs(cx - 319.5) <= 8 and abs(cy - 239.5) <= 8
+        centres.append((cx, cy))
+    assert len(set(centres)) == len(centres)  # jittered per session
+
+
+def test_spec_hash_and_clip_ids_do_not_depend_on_where_the_spec_lives(tmp_path):
+    data = _tiny_data()
+    data["splits"] = {"train": 6}
+    data["motions"]["sources"] = [{"files": "one/clips", "split": "train"}, {"files": "two/clips", "split": "train"}]
+    clip = sequence("walk 2 s", seed=1)
+    specs = []
+    for place in ("a", "b/deeper"):
+        for source in ("one", "two"):
+            folder = tmp_path / place / source / "clips"
+            folder.mkdir(parents=True)
+            write_bvh(clip, folder / "take.bvh")
+        specs.append(load_dataset_spec(_write(tmp_path / place, data)))
+    a, b = specs
+    assert a.base_dir != b.base_dir and spec_hash(a) == spec_hash(b)
+    assert a.to_dict()["motions"]["sources"][0]["files"] == "one/clips"  # as written, relative to the spec
+    assert DatasetSpec.from_dict(json.loads(json.dumps(a.to_dict()))) == a  # base_dir travels with it
+    ids = {motion_clip_id(a, "train", i) for i in range(6)}
+    assert ids == {"file:one/clips/take.bvh", "file:two/clips/take.bvh"}  # same folder name, two clips
+    assert ids == {motion_clip_id(b, "train", i) for i in range(6)}
+    plan = session_spec(a, "train", 0).motion.file
+    assert Path(plan).is_absolute() and Path(plan).is_file() and str(tmp_path / "a") in plan
+
+
+def test_leaving_the_view_at_a_rate(tmp_path):
+    data = _tiny_data()
+    data["splits"] = {"train": 300}
+    data["motions"]["session_s"] = 10
+    data["faults"] = {"leave_view": {"rate_per_min": 6, "probability": 0.5, "duration_s": [2.5, 2.5]}}
+    spec = load_dataset_spec(_write(tmp_path, data))
+    counts = [len(leave_view_request(spec, "train", i)) for i in range(spec.sessions("train"))]
+    assert 1.3 <= np.mean(counts) <= 1.7  # Poisson(6/min x 10 s) + one with probability 0.5: 1.5
+    index = counts.index(1)
+    session, motion = sample_session(spec, "train", index)
+    assert "turn_rate_dps=" in session.motion.procedural  # the walk out and back
+    predicted = out_of_view_s([session.scene.cameras[0]], motion)[0]
+    phase = np.asarray(simulate_spec(session, motion=motion)["cam_phase"])
+    measured = np.count_nonzero(phase == PHASES.index("out_of_view")) / session.scene.cameras[0].fps
+    # measured within 0.25 s of the asked 2.5 s over 20 sessions (scripts/measure_dataset_phases.py)
+    assert abs(measured - 2.5) < 0.5 and abs(predicted - 2.5) < 0.5, (measured, predicted)
+    none = next(i for i, n in enumerate(counts) if n == 0)
+    assert "turn_rate_dps" not in session_spec(spec, "train", none).motion.procedural

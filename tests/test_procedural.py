@@ -4,7 +4,7 @@ import pytest
 from sim.errors import ConfigError
 from sim.frames import quat_conjugate, quat_multiply, quat_rotate, quat_to_axis_angle
 from sim.body.kinematics import foot_contacts, foot_skate_m, forward_kinematics
-from sim.motions.procedural.library import clip_names, make_clip, parse_sequence, sequence
+from sim.motions.procedural.library import clip_names, make_clip, parse_sequence, parse_sequence_items, sequence
 from sim.body.skeleton import JOINT_INDEX, BodyShape, joint_angles_deg, range_violations_deg
 
 GRAVITY = 9.81
@@ -142,3 +142,30 @@ def test_bad_sequences_are_rejected(spec, match):
 def test_bad_clip_parameters_are_rejected(kw, match):
     with pytest.raises(ConfigError, match=match):
         make_clip("walk", **kw)
+
+
+def test_sequence_items_carry_clip_parameters():
+    text = "walk 4 s (speed_mps=1.6, turn_rate_dps=-20), side step 3 s (direction=right), sit down"
+    assert parse_sequence_items(text) == [("walk", 4.0, {"speed_mps": 1.6, "turn_rate_dps": -20.0}),
+                                          ("side_step", 3.0, {"direction": "right"}), ("sit_down", None, {})]
+    assert parse_sequence(text) == [("walk", 4.0), ("side_step", 3.0), ("sit_down", None)]  # pairs, as before
+    slow, fast = sequence("walk 5 s (speed_mps=0.9)", seed=2), sequence("walk 5 s (speed_mps=1.6)", seed=2)
+    travel = [float(np.linalg.norm(m.root_pos_m[-1, :2] - m.root_pos_m[0, :2])) for m in (slow, fast)]
+    assert travel[1] > 1.4 * travel[0]  # the parameter reaches the clip (same seed, same length)
+    assert fast.source["params"] == [{"speed_mps": 1.6}]
+    assert np.array_equal(fast.local_quats, sequence([("walk", 5.0, {"speed_mps": 1.6})], seed=2).local_quats)
+    assert "params" not in sequence("walk 2 s", seed=2).source  # sequences without parameters: as before
+
+
+@pytest.mark.parametrize("text,match", [
+    ("walk 4 s (colour=red)", r"no parameter colour; it accepts: speed_mps, step_length_m, turn_rate_dps"),
+    ("idle 2 s (speed_mps=1)", "it accepts: none"),
+    ("walk 4 s (speed_mps)", "not name=value"),
+    ("walk 4 s (speed_mps=1, speed_mps=2)", "given twice"),
+    ("walk 4 s (speed_mps=1.2", r"'\(' without '\)'"),
+    ("walk (speed_mps=1.2) 4 s", "parameters go last"),
+    ("walk 4 s (speed_mps=fast)", "must be a finite number"),
+])
+def test_bad_sequence_parameters_are_rejected(text, match):
+    with pytest.raises(ConfigError, match=match):
+        parse_sequence_items(text)

@@ -74,4 +74,4 @@ faults:
   imu_dropout: {rate_per_min: 0.3, duration_s: [0.2, 2.0]}
   bias_step: {rate_per_min: 0.2, duration_s: [2.0, 10.0], params: {gyro_dps: [-0.5, 0.5]}}
   magnetic: {rate_per_min: 0.5, duration_s: [2.0, 8.0]}
-  leave_view: {probability: 0.1, aim_fraction: [0.0, 0.25]}
+  leave_view: {probability: 0.15, duration_s: [2.0, 6.0]}  # walks out of the picture and back

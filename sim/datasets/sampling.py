@@ -18,30 +18,44 @@ from dataclasses import replace
 
 import numpy as np
 
-from sim.body.skeleton import BodyShape
+from sim.body.anatomy import landmark_sites
+from sim.body.kinematics import forward_kinematics
+from sim.body.skeleton import JOINT_INDEX, BodyShape
 from sim.capture.faults import Fault
 from sim.capture.spec import MotionSpec, SessionSpec
 from sim.datasets.spec import (FAULT_KEYS, SPLITS, DatasetSpec, FileSource, ProceduralSource, family_clips,
                                parse_resolution, scaled_imu_profile, source_clips,
-                               source_folder)
+                               source_folder, source_label)
 from sim.errors import ConfigError
-from sim.frames import heading_of
+from sim.frames import heading_of, look_at_rotation, quat_rotate
 from sim.motions.motion import Motion
 from sim.sensors.detector import detector_profile
-from sim.world.camera import PinholeCamera
+from sim.world.camera import WORLD_UP, PinholeCamera
 from sim.world.magnetic import MagneticZone
 from sim.world.scene import Box, Light, MovingPanel, Pillar, Scene, Wall, occluder_around
 
 # Fixed component numbers of the per-session seed tree (new components take the next number; old
 # ones are never renumbered, so adding one changes no other draws).
 COMPONENTS = {"motion": 0, "frame_range": 1, "body": 2, "camera": 3, "scene": 4, "sensors": 5, "faults": 6,
-              "session_seed": 7}
+              "session_seed": 7, "leave_view": 8, "leave_camera": 9,
+              "leave_motion": 10}
 MIN_CLIP_S = 3.0  # shortest share of the session a clip that takes a duration gets (a gait needs two steps)
 # Clips whose length is their own (transitions and jumps): they keep it.
 NATURAL_LENGTH = ("sit_down", "stand_up", "jump", "jump_forward")
 _CAMERA_TRIES = 20
 _OCCLUDER_TRIES = 8
 _PATH_POINTS = 64
+# Leaving the view: the walk out and back of an episode (walk, a U-turn of ~180 deg in 5 s, walk
+# back; measured 140-146 deg at 60 deg/s, so 75 deg/s). Each walk lasts half the episode plus
+# EXCURSION_EXTRA_S: a walk's start and stop cost ~2.9 s of its length (a 5 s walk covers 2.9 m,
+# 10 s 9.1 m), the rest lets the person get past the edge of a wide view. The camera search:
+# candidate yaws x aim points x distances, the person's landmarks sampled at 10 Hz.
+EXCURSION_TURN_S, EXCURSION_TURN_DPS, EXCURSION_EXTRA_S = 5.0, 75.0, 4.5
+MAX_LEAVE_FRACTION = 0.8  # at most this share of a session out of the picture
+EXIT_COST_S = 1.0
+_LEAVE_YAWS, _LEAVE_AIMS, _LEAVE_DISTANCES, _LEAVE_FPS, _LEAVE_FINALISTS = 16, 16, 3, 10.0, 16
+# BlazePose nose, shoulders, elbows, wrists, hips, ankles (sim.body.anatomy.LANDMARK_NAMES order)
+_COARSE_LANDMARKS = np.array([0, 11, 12, 13, 14, 15, 16, 23, 24, 27, 28])
 
 
 def _rng(spec: DatasetSpec, split: str, index: int, component: str) -> np.random.Generator:
@@ -71,19 +85,23 @@ def _motion_plan(spec: DatasetSpec, split: str, index: int) -> dict:
     k, source = candidates[int(rng.choice(len(candidates), p=weights / weights.sum()))]
     fps = float(m.fps.draw(rng))
     session_s = float(m.session_s.draw(rng))
+    leave = leave_view_request(spec, split, index, session_s)
     if isinstance(source, FileSource):
         clips = source_clips(source, split, m.split_fractions)
         rel = clips[int(rng.integers(len(clips)))]
         folder = source_folder(source)
-        return {"source": k, "kind": "file", "file": str(folder / rel), "clip_id": f"file:{folder.name}/{rel}",
-                "fps": fps,
-                "session_s": session_s, "rig": source.rig, "lowpass_hz": source.lowpass_hz}
+        return {"source": k, "kind": "file", "file": str(folder / rel),
+                "clip_id": f"file:{source_label(source)}/{rel}", "fps": fps,
+                "session_s": session_s, "rig": source.rig, "lowpass_hz": source.lowpass_hz, "leave": leave}
     n = int(source.clips_per_session.draw(rng))
     families = [source.families.draw(rng) for _ in range(n)]
     names = [name for family in families for name in family_clips(family)]
+    clip_params = [params for family in families for params in _family_params(source, family, rng)]
     shares = rng.uniform(0.5, 1.5, len(names))
     free = [i for i, name in enumerate(names) if name not in NATURAL_LENGTH]
     fixed_s = sum(_natural_s(name) for name in names if name in NATURAL_LENGTH)
+    excursions = _excursions(spec, split, index, leave, len(families)) if leave else {}
+    excursion_s = sum(2 * (d / 2 + EXCURSION_EXTRA_S) + EXCURSION_TURN_S for d in leave) if excursions else 0.0
     left = max(session_s - fixed_s, MIN_CLIP_S * len(free))
     parts = []
     for i, name in enumerate(names):
@@ -92,10 +110,61 @@ def _motion_plan(spec: DatasetSpec, split: str, index: int) -> dict:
             parts.append(f"{name} {duration:.3f} s")
         else:
             parts.append(name)
+        if clip_params[i]:
+            parts[-1] += " (" + ", ".join(f"{k}={v}" for k, v in clip_params[i].items()) + ")"
+    if excursions:  # inserted between families (each starts and ends standing), last first
+        starts = np.cumsum([0] + [len(family_clips(f)) for f in families])
+        for at, text in sorted(excursions.items(), key=lambda kv: -kv[0]):
+            parts.insert(int(starts[at]), text)
     seed = 3 * int(rng.integers(0, 2 ** 29)) + SPLITS.index(split)  # disjoint seed sets per split
     text = ", ".join(parts)
     return {"source": k, "kind": "procedural", "procedural": text, "seed": seed, "fps": fps,
-            "session_s": session_s, "clip_id": f"procedural:{'+'.join(families)}:{seed}"}
+            "session_s": session_s + excursion_s, "clip_id": f"procedural:{'+'.join(families)}:{seed}",
+            "leave": leave}
+
+
+def leave_view_request(spec: DatasetSpec, split: str, index: int, session_s: float | None = None) -> list[float]:
+    """The drawn leaving-the-view episodes of a session: their durations (s) out of the picture
+    (none when the spec has no faults.leave_view). `session_s`: the drawn session length (None:
+    that of the session's motion plan)."""
+    leave = spec.faults.leave_view
+    if leave is None:
+        return []
+    if session_s is None:
+        return list(_motion_plan(spec, split, index)["leave"])
+    rng = _rng(spec, split, index, "leave_view")
+    n = int(rng.poisson(leave.rate_per_min * session_s / 60.0)) + int(rng.random() < leave.probability)
+    return [round(float(leave.duration_s.draw(rng)), 3) for _ in range(n)]
+
+
+def _excursions(spec: DatasetSpec, split: str, index: int, durations: list[float], families: int) -> dict:
+    """{slot: text}: per episode a walk out and back (walk, U-turn, walk back) to insert before
+    family number `slot` (0..families); the turn's side drawn. Empty unless `excursion`."""
+    if not spec.faults.leave_view.excursion:
+        return {}
+    rng = _rng(spec, split, index, "leave_motion")
+    out: dict[int, str] = {}
+    for d in durations:
+        slot = int(rng.integers(families + 1))
+        side = 1.0 if rng.random() < 0.5 else -1.0
+        away = d / 2 + EXCURSION_EXTRA_S
+        text = (f"walk {away:.3f} s, walk {EXCURSION_TURN_S:g} s (turn_rate_dps={side * EXCURSION_TURN_DPS:g}), "
+                f"walk {away:.3f} s")
+        out[slot] = out[slot] + ", " + text if slot in out else text
+    return out
+
+
+def _family_params(source: ProceduralSource, family: str, rng: np.random.Generator) -> list[dict]:
+    """Per clip of `family`, the parameters drawn for it from the source's ranges (numbers rounded
+    to 4 decimals, as written into the sequence text). No draw for a family without ranges."""
+    from sim.motions.procedural.library import clip_params
+
+    dists = source.params.get(family, {})
+    drawn = {}
+    for name, dist in dists.items():
+        value = dist.draw(rng)
+        drawn[name] = value if isinstance(value, str) else round(float(value), 4)
+    return [{k: v for k, v in drawn.items() if k in clip_params(clip)} for clip in family_clips(family)]
 
 
 def _natural_s(name: str) -> float:
@@ -106,7 +175,8 @@ def _natural_s(name: str) -> float:
 
 
 def motion_clip_id(spec: DatasetSpec, split: str, index: int) -> str:
-    """The identity of the clip a session uses: "file:<folder>/<path relative to it>" or
+    """The identity of the clip a session uses: "file:<source folder as the spec writes it,
+    relative to the spec's folder>/<path relative to it>" or
     "procedural:<families>:<motion seed>". Splits never share one."""
     _check_index(spec, split, index)
     return _motion_plan(spec, split, index)["clip_id"]
@@ -150,14 +220,9 @@ def camera_placement(spec: DatasetSpec, split: str, index: int, motion: Motion) 
     rng = _rng(spec, split, index, "camera")
     c = spec.cameras
     path = _path(motion)
-    leave = spec.faults.leave_view
-    leaving = leave is not None and rng.random() < leave.probability
-    if leaving:  # aim at where the subject is early on; a subject who travels walks out of the view
-        u = float(leave.aim_fraction.draw(rng))
-        centre = motion.root_pos_m[int(round(u * (motion.num_frames - 1))), :2]
-    else:  # the point of the path nearest the middle of its extent: the subject passes through the view centre
-        middle = 0.5 * (path.min(axis=0) + path.max(axis=0))
-        centre = path[int(np.argmin(np.linalg.norm(path - middle, axis=1)))]
+    # the point of the path nearest the middle of its extent: the subject passes through the view centre
+    middle = 0.5 * (path.min(axis=0) + path.max(axis=0))
+    centre = path[int(np.argmin(np.linalg.norm(path - middle, axis=1)))]
     heading = float(heading_of(motion.local_quats[0, 0]))
     aim_z = float(c.aim_height_m.draw(rng))
     distance = float(c.distance_m.draw(rng))
@@ -184,20 +249,129 @@ def camera_placement(spec: DatasetSpec, split: str, index: int, motion: Motion) 
     roll = float(c.roll_deg.draw(rng))
     return {"aim_m": (float(centre[0]), float(centre[1]), aim_z), "position_m": (float(xy[0]), float(xy[1]), z),
             "yaw_deg": yaw, "pitch_deg": pitch, "roll_deg": roll, "distance_m": distance, "heading_rad": heading,
-            "leave_view": leaving, "rng": rng}
+            "rng": rng}
+
+
+def _landmarks(motion: Motion, frames: np.ndarray) -> np.ndarray:
+    """(F, 33, 3) world positions of the 33 landmarks (sim.body.anatomy.landmark_sites, the points
+    the camera model projects) at `frames`, by forward kinematics of the motion."""
+    skel = motion.skeleton
+    glob, pos = forward_kinematics(skel, motion.root_pos_m[frames], motion.local_quats[frames])
+    sites = landmark_sites(skel)
+    body = np.array([JOINT_INDEX[site.body] for site in sites])
+    offset = np.stack([np.asarray(site.pos, float) for site in sites])
+    return pos[:, body] + quat_rotate(glob[:, body], offset[None])
+
+
+def _leave_frames(motion: Motion) -> tuple[np.ndarray, float]:
+    step = max(1, int(round(motion.fps / _LEAVE_FPS)))
+    return np.arange(0, motion.num_frames, step), step / motion.fps
+
+
+def out_of_view_s(cameras: list[PinholeCamera], motion: Motion) -> np.ndarray:
+    """(C,) seconds each camera would see none of the person's landmarks in its image (the
+    recording's out_of_view phase, occlusion aside), from the motion sampled at 10 Hz."""
+    frames, dt = _leave_frames(motion)
+    return _out_of_view(cameras, _landmarks(motion, frames), dt)[0]
+
+
+def _out_of_view(cameras: list[PinholeCamera], points: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """(seconds out of view, number of exits) per camera, lens included, of landmarks (F, 33, 3)."""
+    out = np.empty((len(cameras), points.shape[0]), bool)
+    for k, camera in enumerate(cameras):  # one projection of all frames per candidate camera
+        uv, depth = camera.project(points)
+        out[k] = ~camera.in_image(uv, depth).any(axis=1)
+    return out.sum(axis=1) * dt, _exits(out)
+
+
+def _exits(out: np.ndarray) -> np.ndarray:
+    """(C,) runs of True along the last axis (separate spells out of view)."""
+    start = out[:, :1].astype(int)
+    return start[:, 0] + np.count_nonzero(out[:, 1:] & ~out[:, :-1], axis=1)
+
+
+def _pinhole_out_of_view_s(camera: PinholeCamera, positions: np.ndarray, aims: np.ndarray, points: np.ndarray,
+                           dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """(C,) about `out_of_view_s` of `camera` moved to each of `positions` looking at `aims`: the
+    coarse pass of the search, one vectorised pinhole projection (no lens) of `points` for all."""
+    roll = math.radians(camera.roll_deg)
+    turn = np.array([[math.cos(roll), -math.sin(roll), 0.0], [math.sin(roll), math.cos(roll), 0.0], [0.0, 0.0, 1.0]])
+    R = np.stack([look_at_rotation(q - p, WORLD_UP) @ turn for p, q in zip(positions, aims)])  # (C, 3, 3)
+    flat = points.reshape(-1, 3)
+    local = (flat[None] - positions[:, None]) @ R  # camera frame, (C, F*P, 3)
+    z = local[..., 2]
+    safe = np.where(z > 0.05, z, 1.0)
+    K = camera.K
+    u = K[0, 0] * local[..., 0] / safe + K[0, 2]
+    v = K[1, 1] * local[..., 1] / safe + K[1, 2]
+    inside = (z > 0.05) & (u >= -0.5) & (u <= camera.width - 0.5) & (v >= -0.5) & (v <= camera.height - 0.5)
+    out = ~inside.reshape(len(positions), points.shape[0], -1).any(axis=2)
+    return out.sum(axis=1) * dt, _exits(out)
+
+
+def leave_view_camera(spec: DatasetSpec, split: str, index: int, motion: Motion, camera: PinholeCamera,
+                      placement: dict, want_s: float, episodes: int = 1) -> tuple[PinholeCamera, float]:
+    """The camera re-aimed so that the person is out of its picture for about `want_s` seconds:
+    among candidate yaws and distances (drawn from cameras.yaw_deg and distance_m; the session's
+    own distance among them) and aim points along the path, at the drawn pitch, roll and
+    intrinsics, the one whose projected landmarks (lens included) leave the image for the time
+    nearest `want_s` in about `episodes` separate spells (one spell too many or too few costs as
+    much as EXIT_COST_S of time; cameras within path_clearance_m of the path or below min_height_m left out
+    unless none is left). Returns (camera, its predicted seconds out of view)."""
+    rng = _rng(spec, split, index, "leave_camera")
+    c = spec.cameras
+    path = _path(motion)
+    yaws = np.array([float(c.yaw_deg.draw(rng)) for _ in range(_LEAVE_YAWS)])
+    distances = np.array([placement["distance_m"]] + [float(c.distance_m.draw(rng))
+                                                      for _ in range(_LEAVE_DISTANCES - 1)])
+    aims = path[np.unique(np.linspace(0, len(path) - 1, _LEAVE_AIMS).round().astype(int))]
+    a = np.radians(yaws) + placement["heading_rad"]
+    pitch = math.radians(placement["pitch_deg"])
+    aim_z = placement["aim_m"][2]
+    # every (aim, distance, yaw): the camera position and its height
+    grid_aim, grid_d, grid_a = (g.ravel() for g in np.meshgrid(np.arange(len(aims)), distances, a, indexing="ij"))
+    centres = aims[grid_aim]
+    xy = centres + (grid_d * math.cos(pitch))[:, None] * np.stack([np.cos(grid_a), np.sin(grid_a)], axis=1)
+    z = aim_z + grid_d * math.sin(pitch)
+    positions = np.concatenate([xy, z[:, None]], axis=1)
+    targets = np.concatenate([centres, np.full((len(centres), 1), aim_z)], axis=1)
+    frames, dt = _leave_frames(motion)
+    points = _landmarks(motion, frames)
+    clearance = np.min(np.linalg.norm(xy[:, None] - path[None], axis=2), axis=1)
+    penalty = np.where((clearance >= c.path_clearance_m) & (z >= c.min_height_m - 1e-9), 0.0, 1e6 - clearance)
+    # coarse: 5 Hz, the landmarks at the body's extremes and joints (a tenth of the work)
+    coarse_s, coarse_exits = _pinhole_out_of_view_s(camera, positions, targets, points[::2, _COARSE_LANDMARKS],
+                                                    2 * dt)
+    coarse = np.abs(coarse_s - want_s) + EXIT_COST_S * np.abs(coarse_exits - episodes) + penalty
+    finalists = np.argsort(coarse, kind="stable")[:_LEAVE_FINALISTS]  # then exactly, lens included
+    cameras = [replace(camera, position_m=tuple(map(float, positions[k])), look_at_m=tuple(map(float, targets[k])))
+               for k in finalists]
+    out_s, exits = _out_of_view(cameras, points, dt)
+    best = int(np.argmin(np.abs(out_s - want_s) + EXIT_COST_S * np.abs(exits - episodes) + penalty[finalists]))
+    return cameras[best], float(out_s[best])
 
 
 def _camera(spec: DatasetSpec, placement: dict) -> PinholeCamera:
     rng = placement.pop("rng")
     c = spec.cameras
     width, height = parse_resolution(c.resolution.draw(rng))
-    fov = float(c.fov_deg.draw(rng))
+    fov = float(c.fov_deg.draw(rng)) if c.fov_deg is not None else None
+    fx = float(c.focal_px.draw(rng)) if c.focal_px is not None else None
     distortion = ()
     if c.distortion is not None:
         distortion = tuple(float(getattr(c.distortion, k).draw(rng)) for k in ("k1", "k2", "p1", "p2", "k3"))
-    return PinholeCamera(width=width, height=height, fov_deg=fov, position_m=placement["position_m"],
-                         look_at_m=placement["aim_m"], distortion=distortion, fps=float(c.fps.draw(rng)),
-                         latency_s=float(c.latency_s.draw(rng)), name="camera", roll_deg=placement["roll_deg"])
+    fps, latency = float(c.fps.draw(rng)), float(c.latency_s.draw(rng))
+    # drawn last (constants draw nothing), so specs without them keep their draws
+    aspect = float(c.aspect_ratio.draw(rng))
+    offset = (float(c.principal_offset_px.draw(rng)), float(c.principal_offset_px.draw(rng)))
+    intrinsics = {"fov_deg": fov}
+    if fx is not None or aspect != 1.0 or offset != (0.0, 0.0):
+        fx = fx if fx is not None else width / (2 * math.tan(math.radians(fov) / 2))
+        intrinsics = {"fov_deg": None, "fx": fx, "fy": fx * aspect,
+                      "cx": (width - 1) / 2 + offset[0], "cy": (height - 1) / 2 + offset[1]}
+    return PinholeCamera(width=width, height=height, position_m=placement["position_m"],
+                         look_at_m=placement["aim_m"], distortion=distortion, fps=fps, latency_s=latency,
+                         name="camera", roll_deg=placement["roll_deg"], **intrinsics)
 
 
 def _footprint_radius(item) -> float:
@@ -348,6 +522,10 @@ def sample_session(spec: DatasetSpec, split: str, index: int) -> tuple[SessionSp
     motion_spec, motion = _build_motion(spec, split, index, body)
     placement = camera_placement(spec, split, index, motion)
     camera = _camera(spec, placement)
+    leave = leave_view_request(spec, split, index)
+    if leave:
+        want_s = min(sum(leave), MAX_LEAVE_FRACTION * motion.duration_s)
+        camera, _ = leave_view_camera(spec, split, index, motion, camera, placement, want_s, len(leave))
     scene = _scene(spec, split, index, motion, camera)
     sensors = _sensors(spec, split, index)
     faults = _faults(spec, split, index, motion.duration_s, scene)

@@ -230,11 +230,15 @@ class ProceduralSource:
     that starts and ends standing, so any families chain. The session length (motions.session_s)
     is shared among the clips that take a duration (all but sit_down, stand_up and the jumps, which
     keep their natural length), in proportions drawn per clip; the motion seed comes from the
-    split's own set (disjoint across splits)."""
+    split's own set (disjoint across splits). `params`: per family, ranges of its clips' parameters
+    (sim.motions.procedural.library.clip_params, e.g. {"walk": {"speed_mps": [0.9, 1.6]}}), drawn
+    each time the family is used and written into the sequence text ("walk 4 s (speed_mps=1.2)");
+    in a chain each parameter goes to the clips of the chain that take it."""
 
     families: Dist = field(default=Dist.const("walk"), metadata=_d("str"))
     clips_per_session: Dist = field(default=Dist.const(1, True), metadata=_d("int", lo=1, hi=20))
     weight: float = field(default=1.0, metadata=WEIGHT)
+    params: dict = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -254,6 +258,10 @@ class FileSource:
     licence: str | None = None
     allow_noncommercial_training: bool = False
     weight: float = field(default=1.0, metadata=WEIGHT)
+    # `files` made absolute (against DatasetSpec.base_dir, else the working directory) when the
+    # spec is read; `files` itself stays as written, so to_dict and the hash do not depend on where
+    # the spec lives.
+    resolved: str = field(default="", metadata={"internal": True})
 
 
 MotionSource = typing.Union[ProceduralSource, FileSource]
@@ -280,10 +288,12 @@ def _read_sources(value, where: str, path: str) -> tuple:
             data = dict(body, **({"weight": item["weight"]} if "weight" in item else {}))
             if "weight" in body and "weight" in item:
                 raise _fail(where, f"{p}.weight", "given twice (inside and beside 'procedural')")
+            data, params_in = _split_family_params(data, where, f"{p}.procedural")
             source = read_section(ProceduralSource, data, where, f"{p}.procedural")
             for family in source.families.options():
                 _check_family(family, where, f"{p}.procedural.families")
-            out.append(source)
+            params = _read_family_params(params_in, source.families, where, f"{p}.procedural")
+            out.append(dataclasses.replace(source, params=params))
         else:
             source = read_section(FileSource, item, where, p)
             if not source.files:
@@ -293,6 +303,78 @@ def _read_sources(value, where: str, path: str) -> tuple:
                                                  f"{', '.join(SPLITS)}")
             out.append(source)
     return tuple(out)
+
+
+def _split_family_params(data: dict, where: str, path: str) -> tuple[dict, dict]:
+    """The procedural object with its family parameters taken out: from the long form of
+    `families` ({walk: {weight: 3, params: {speed_mps: [0.9, 1.6]}}, jog: 1}) and from `params`
+    ({walk: {speed_mps: [0.9, 1.6]}}, the canonical form to_dict writes). Returns (data, params)."""
+    data = dict(data)
+    params_in = data.pop("params", {})
+    if not isinstance(params_in, dict):
+        raise _fail(where, f"{path}.params", f"expected an object of families, got {_describe(params_in)}")
+    params_in = dict(params_in)
+    families = data.get("families")
+    if isinstance(families, dict) and "choice" not in families \
+            and any(isinstance(v, dict) for v in families.values()):
+        short = {}
+        for family, value in families.items():
+            fpath = f"{path}.families.{family}"
+            if isinstance(value, dict):
+                unknown = sorted(set(value) - {"weight", "params"})
+                if unknown:
+                    raise _fail(where, f"{fpath}.{unknown[0]}", "unknown key; a family takes weight, params")
+                short[family] = value.get("weight", 1.0)
+                if "params" in value:
+                    if family in params_in:
+                        raise _fail(where, f"{fpath}.params", f"given twice (here and in {path}.params)")
+                    params_in[str(family)] = value["params"]
+            else:
+                short[family] = value
+        data["families"] = short
+    return data, params_in
+
+
+def _read_family_params(value: dict, families: Dist, where: str, path: str) -> dict:
+    """{family: {parameter: Dist}} checked against the families and their clips' parameters: a
+    parameter no clip of the family takes is refused, naming those they take; the ends of each
+    numeric range are tried on the clips so a value the clip refuses is reported now."""
+    from sim.motions.procedural.library import clip_params, make_clip
+
+    out = {}
+    for family, params in value.items():
+        fpath = f"{path}.params.{family}"
+        if family not in families.options():
+            raise _fail(where, fpath, f"'{family}' is not one of the families "
+                                      f"({', '.join(map(str, families.options()))})")
+        if not isinstance(params, dict):
+            raise _fail(where, fpath, f"expected an object of parameters, got {_describe(params)}")
+        clips = family_clips(family)
+        accepted = {}
+        for clip in clips:
+            for name, default in clip_params(clip).items():
+                accepted.setdefault(name, default)
+        dists = {}
+        for name, v in params.items():
+            if name not in accepted:
+                raise _fail(where, f"{fpath}.{name}", f"unknown parameter; family '{family}' takes "
+                                                      f"{', '.join(sorted(accepted)) or 'none'}")
+            kind = "str" if isinstance(accepted[name], str) else "number"
+            dists[name] = read_dist(v, where, f"{fpath}.{name}", kind)
+        numeric = [n for n, d in dists.items() if not isinstance(accepted[n], str)]
+        for end in ("low", "high"):  # the ends of every range at once, on each clip that takes them
+            for clip in clips:
+                taken = clip_params(clip)
+                values = {n: getattr(dists[n], end) for n in numeric if n in taken}
+                values.update({n: d.options()[0] for n, d in dists.items() if n not in numeric and n in taken})
+                if not values:
+                    continue
+                try:
+                    make_clip(clip, duration_s=4.0, **values)
+                except ConfigError as exc:
+                    raise _fail(where, fpath, f"at {values}: {exc}") from None
+        out[str(family)] = dists
+    return out
 
 
 def family_clips(family: str) -> list[str]:
@@ -397,6 +479,23 @@ def parse_resolution(text: str, where: str = "resolution", path: str = "") -> tu
     return w, h
 
 
+def _read_fov(value, where: str, path: str) -> Dist | None:
+    if value is None:
+        return None
+    return read_dist(value, where, path, lo=FOV_LIMITS_DEG[0], hi=FOV_LIMITS_DEG[1])
+
+
+def _read_focal(value, where: str, path: str) -> Dist | None:
+    return None if value is None else read_dist(value, where, path, lo=1.0, hi=100000.0)
+
+
+def widest_fov_deg(cams: "CamerasSpec", width: int) -> tuple[float, float]:
+    """(narrowest, widest) horizontal field of view (deg) the camera draws give at `width` pixels."""
+    if cams.focal_px is None:
+        return cams.fov_deg.low, cams.fov_deg.high
+    return tuple(math.degrees(2 * math.atan(width / (2 * f))) for f in (cams.focal_px.high, cams.focal_px.low))
+
+
 @dataclass(frozen=True)
 class CamerasSpec:
     """One static camera per session, placed around the subject as RobustCap's training does
@@ -405,7 +504,10 @@ class CamerasSpec:
     `distance_m` away, at `yaw_deg` around the subject (0: in front of the subject's first heading,
     counter-clockwise seen from above), `pitch_deg` above the horizontal (+: looking down) and
     turned by `roll_deg` about its axis. Pitches that would put the camera below `min_height_m` are
-    left out of the draw; yaws that put it within `path_clearance_m` of the path are redrawn."""
+    left out of the draw; yaws that put it within `path_clearance_m` of the path are redrawn.
+    Intrinsics: the horizontal field of view `fov_deg` (square pixels), or instead `focal_px` (fx
+    in pixels) with fy = fx * `aspect_ratio`; the principal point is the image centre moved by
+    `principal_offset_px` (drawn for x and y each)."""
 
     yaw_deg: Dist = field(default=Dist.range(-180.0, 180.0), metadata=_d(lo=-360.0, hi=360.0))
     pitch_deg: Dist = field(default=Dist.range(-30.0, 30.0), metadata=_d(lo=-90.0, hi=90.0, lo_open=True, hi_open=True))
@@ -415,7 +517,10 @@ class CamerasSpec:
     min_height_m: float = field(default=0.2, metadata=_n(0.0, 10.0))
     path_clearance_m: float = field(default=1.0, metadata=_n(0.0, 10.0))
     resolution: Dist = field(default=Dist.const("640x480"), metadata={"read": _read_resolution})
-    fov_deg: Dist = field(default=Dist.range(55.0, 75.0), metadata=_d(lo=FOV_LIMITS_DEG[0], hi=FOV_LIMITS_DEG[1]))
+    fov_deg: Dist | None = field(default=Dist.range(55.0, 75.0), metadata={"read": _read_fov})
+    focal_px: Dist | None = field(default=None, metadata={"read": _read_focal})
+    aspect_ratio: Dist = field(default=Dist.const(1.0), metadata=_d(lo=0.5, hi=2.0))
+    principal_offset_px: Dist = field(default=Dist.const(0.0), metadata=_d(lo=-1000.0, hi=1000.0))
     distortion: DistortionSpec | None = field(default=None, metadata={"read": _read_distortion})
     fps: Dist = field(default=Dist.const(30.0), metadata=_d(lo=1.0, hi=240.0))
     latency_s: Dist = field(default=Dist.const(0.0), metadata=_d(lo=0.0, hi=1.0))
@@ -536,12 +641,19 @@ class EpisodeSpec:
 
 @dataclass(frozen=True)
 class LeaveViewSpec:
-    """Leaving the view: with `probability` per session the camera aims at where the subject is at
-    `aim_fraction` of the session (instead of the path's centre), so a subject who travels walks out
-    of the picture. Only motions that travel leave the view this way."""
+    """Leaving the view, a fault episode made honestly with a static camera: the person walks out
+    of the picture. Episodes per session: a Poisson number at `rate_per_min` over the session,
+    plus one with `probability`; each lasts `duration_s` out of the picture. A procedural session
+    gets, per episode, a walk out and back (`excursion`: walk, U-turn, walk back, inserted between
+    its clips); then the camera's yaw and aim point (its distance, pitch, roll and intrinsics as
+    drawn) are chosen among candidates so that the projected body leaves the image for about the
+    drawn total (sim.datasets.sampling.leave_view_camera). File clips only leave the view as far
+    as they travel."""
 
+    rate_per_min: float = field(default=0.0, metadata=_n(0.0, 60.0))
     probability: float = field(default=0.0, metadata=PROBABILITY)
-    aim_fraction: Dist = field(default=Dist.range(0.0, 0.25), metadata=_d(lo=0.0, hi=1.0))
+    duration_s: Dist = field(default=Dist.range(2.0, 6.0), metadata=_d(lo=0.0, lo_open=True, hi=60.0))
+    excursion: bool = True
 
 
 def _read_episode(kind: str):
@@ -612,6 +724,9 @@ class DatasetSpec:
     faults: FaultsSpec = field(default_factory=FaultsSpec)
     allow_noncommercial_training: bool = False
     version: int = DATASET_SPEC_VERSION
+    # The folder relative motion paths are read from (load_dataset_spec: the spec file's folder;
+    # None: the working directory). In to_dict, left out of spec_hash.
+    base_dir: str | None = None
 
     def sessions(self, split: str) -> int:
         """Sessions in `split` (0 for a split the spec leaves out)."""
@@ -626,13 +741,21 @@ class DatasetSpec:
     @classmethod
     def from_dict(cls, d: dict, source: str = "<dict>") -> "DatasetSpec":
         """Read and check a spec; errors name `source`, the key path and the problem. Relative file
-        paths are taken as they are (load_dataset_spec resolves them against the spec's folder)."""
+        paths are read against `base_dir` (the working directory when it is None; load_dataset_spec
+        sets it to the spec's folder) and kept as written in to_dict."""
         if isinstance(d, dict) and "version" not in d:
             raise _fail(source, "version", f"missing; give version: {DATASET_SPEC_VERSION}")
         if isinstance(d, dict) and d.get("version") != DATASET_SPEC_VERSION:
             raise _fail(source, "version", f"{_describe(d.get('version'))}: this testbed reads dataset specs "
                                            f"of version {DATASET_SPEC_VERSION}")
+        cams = d.get("cameras") if isinstance(d, dict) else None
+        if isinstance(cams, dict) and cams.get("focal_px") is not None and "fov_deg" not in cams:
+            d = {**d, "cameras": {**cams, "fov_deg": None}}  # focal lengths instead of the default field of view
         spec = read_section(cls, d, source, "")
+        base = Path(spec.base_dir) if spec.base_dir is not None else Path.cwd()
+        sources = tuple(dataclasses.replace(s, resolved=str((base / s.files).resolve()))
+                        if isinstance(s, FileSource) else s for s in spec.motions.sources)
+        spec = dataclasses.replace(spec, motions=dataclasses.replace(spec.motions, sources=sources))
         _listing.cache_clear()  # a spec read now sees the motion folders as they are now
         _licence_text.cache_clear()
         _split_clips.cache_clear()
@@ -648,7 +771,7 @@ def read_section(cls: type, value, where: str, path: str):
     if not isinstance(value, dict):
         raise _fail(where, path, f"expected an object ({cls.__name__}), got {_describe(value)}")
     hints = typing.get_type_hints(cls)
-    names = [f.name for f in dataclasses.fields(cls)]
+    names = [f.name for f in dataclasses.fields(cls) if not f.metadata.get("internal")]
     prefix = f"{path}." if path else ""
     for key in value:
         if key not in names:
@@ -689,10 +812,13 @@ def _jsonable(obj):
     if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
         out = {}
         if isinstance(obj, ProceduralSource):
-            return {"procedural": {"families": _jsonable(obj.families),
-                                   "clips_per_session": _jsonable(obj.clips_per_session)}, "weight": obj.weight}
+            body = {"families": _jsonable(obj.families), "clips_per_session": _jsonable(obj.clips_per_session)}
+            if obj.params:  # written only when given, so specs without them keep their hash
+                body["params"] = {f: {n: d.to_jsonable() for n, d in ps.items()} for f, ps in obj.params.items()}
+            return {"procedural": body, "weight": obj.weight}
         for f in dataclasses.fields(obj):
-            out[f.name] = _jsonable(getattr(obj, f.name))
+            if not f.metadata.get("internal"):
+                out[f.name] = _jsonable(getattr(obj, f.name))
         return out
     if isinstance(obj, dict):
         return {str(k): _jsonable(v) for k, v in obj.items()}
@@ -705,6 +831,32 @@ def _jsonable(obj):
 
 def _check_spec(spec: DatasetSpec, where: str) -> None:
     cams = spec.cameras
+    if (cams.fov_deg is None) == (cams.focal_px is None):
+        raise _fail(where, "cameras.focal_px", "give one of cameras.fov_deg (field of view) or cameras.focal_px "
+                                               "(focal length in pixels), not both" if cams.fov_deg is not None
+                    else "give cameras.fov_deg or cameras.focal_px")
+    for resolution in cams.resolution.options():
+        width, height = parse_resolution(resolution)
+        narrow, wide = widest_fov_deg(cams, width)
+        if cams.focal_px is not None and not (FOV_LIMITS_DEG[0] <= narrow and wide <= FOV_LIMITS_DEG[1]):
+            raise _fail(where, "cameras.focal_px", f"at {resolution} focal lengths {cams.focal_px.low:g}.."
+                                                   f"{cams.focal_px.high:g} px give a field of view of "
+                                                   f"{narrow:.1f}..{wide:.1f} deg, outside the allowed "
+                                                   f"[{FOV_LIMITS_DEG[0]:g}, {FOV_LIMITS_DEG[1]:g}]")
+        for fx in ((cams.focal_px.low, cams.focal_px.high) if cams.focal_px is not None
+                   else (width / (2 * math.tan(math.radians(wide) / 2)),)):
+            fy_low = fx * cams.aspect_ratio.low
+            fov_y = math.degrees(2 * math.atan(height / (2 * fy_low)))
+            if fov_y >= 170.0:
+                raise _fail(where, "cameras.aspect_ratio", f"at {resolution}, fx {fx:.0f} px, aspect "
+                                                           f"{cams.aspect_ratio.low:g}: vertical field of view "
+                                                           f"{fov_y:.0f} deg")
+        limit = min(width, height) / 4
+        worst = max(abs(cams.principal_offset_px.low), abs(cams.principal_offset_px.high))
+        if worst > limit:
+            raise _fail(where, "cameras.principal_offset_px", f"an offset of {worst:g} px moves the principal point "
+                                                              f"more than a quarter of the {resolution} image "
+                                                              f"({limit:g} px)")
     # The highest camera any draw can give: below the floor clearance for every draw is impossible.
     pitch_hi = math.radians(cams.pitch_deg.high)
     d_for_high = cams.distance_m.high if pitch_hi >= 0 else cams.distance_m.low
@@ -733,13 +885,14 @@ def _check_spec(spec: DatasetSpec, where: str) -> None:
             # invertibility depends on the field of view and the aspect only: check a small image
             shrink = min(1.0, 160.0 / max(width, height))
             width, height = max(16, round(width * shrink)), max(16, round(height * shrink))
+            wide = widest_fov_deg(cams, parse_resolution(resolution)[0])[1]
             for k1, k2 in product(*[(d.low, d.high) for d in coeffs[:2]]):
                 lens = (k1, k2) + tangential_k3
                 try:
-                    camera = PinholeCamera(width=width, height=height, fov_deg=cams.fov_deg.high, distortion=lens)
+                    camera = PinholeCamera(width=width, height=height, fov_deg=wide, distortion=lens)
                     _ = camera.render_size  # builds (and checks) the lens map
                 except ConfigError as exc:
-                    raise _fail(where, "cameras.distortion", f"at {resolution}, fov {cams.fov_deg.high:g} deg, "
+                    raise _fail(where, "cameras.distortion", f"at {resolution}, fov {wide:.1f} deg, "
                                                              f"coefficients {lens}: {exc}") from None
     imu = spec.sensors.imu
     for name in imu.profile.options():  # the scaled profile must still be a valid one (Allan figures)
@@ -778,7 +931,7 @@ def scaled_imu_profile(name: str, noise_scale: float, bias_scale: float):
 # ---- motion files: listing, splits, licences ----------------------------------------------------
 
 def _root(source: FileSource) -> Path:
-    return Path(source.files)
+    return Path(source.resolved or source.files)
 
 
 @lru_cache(maxsize=64)
@@ -797,6 +950,18 @@ def source_folder(source: FileSource) -> Path:
     """The folder clip paths are relative to (a single file's own folder)."""
     root = _root(source)
     return root.parent if root.is_file() else root
+
+
+def source_label(source: FileSource) -> str:
+    """The source's folder as the spec writes it (relative to the spec's folder unless written
+    absolute), normalised: the prefix of its clip ids, the same wherever the spec is copied and
+    different for two folders that share a name."""
+    import posixpath
+
+    written = Path(source.files).as_posix()
+    if _root(source).is_file():
+        written = posixpath.dirname(written) or "."
+    return posixpath.normpath(written)
 
 
 def split_of(relative_path: str, fractions: dict) -> str:
@@ -934,19 +1099,14 @@ def load_dataset_spec(path: str | Path) -> DatasetSpec:
             raise ConfigError(f"{where}: not valid YAML: {exc}") from None
     if not isinstance(data, dict):
         raise ConfigError(f"{where}: the top level must be an object of settings, not {type(data).__name__}")
-    motions = data.get("motions")
-    if isinstance(motions, dict) and isinstance(motions.get("sources"), list):
-        sources = []
-        for item in motions["sources"]:
-            if isinstance(item, dict) and isinstance(item.get("files"), str) and item["files"] \
-                    and not Path(item["files"]).is_absolute():
-                item = {**item, "files": str((path.parent / item["files"]).resolve())}
-            sources.append(item)
-        data = {**data, "motions": {**motions, "sources": sources}}
+    data = {**data, "base_dir": str(path.parent.resolve())}
     return DatasetSpec.from_dict(data, where)
 
 
 def spec_hash(spec: DatasetSpec) -> str:
-    """sha256 hex of the canonical JSON form (sorted keys, no whitespace)."""
-    text = json.dumps(spec.to_dict(), sort_keys=True, separators=(",", ":"))
+    """sha256 hex of the canonical JSON form (sorted keys, no whitespace), without `base_dir`:
+    the same spec copied to another folder (its motion paths relative to it) hashes the same."""
+    data = spec.to_dict()
+    data.pop("base_dir", None)
+    text = json.dumps(data, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode("utf-8")).hexdigest()

@@ -2,6 +2,7 @@
 
     make_clip("walk", seed=3, speed_mps=1.2)
     sequence("walk 4 s, sit down, sit still 10 s, stand up, walk off", seed=7)
+    sequence("walk 4 s (speed_mps=1.3, turn_rate_dps=10), sit down", seed=7)   # with clip parameters
 """
 
 from __future__ import annotations
@@ -58,19 +59,7 @@ def make_clip(name: str, seed: int = 0, fps: float = 60.0, duration_s: float | N
     duration = spec.default_duration_s if duration_s is None else float(duration_s)
     if not (np.isfinite(duration) and 0.0 <= duration <= MAX_DURATION_S) or (duration_s is not None and duration <= 0):
         raise ConfigError(f"clip '{key}': duration_s={duration_s!r} must be in (0, {MAX_DURATION_S}] s")
-    accepted = set(inspect.signature(spec.make).parameters) - {"skel", "rng", "fps", "duration_s"}
-    unknown = set(params) - accepted
-    if unknown:
-        raise ConfigError(f"clip '{key}' has no parameter {', '.join(sorted(unknown))}; "
-                          f"it accepts: {', '.join(sorted(accepted)) or 'none'}")
-    defaults = {n: p.default for n, p in inspect.signature(spec.make).parameters.items()}
-    for name, value in params.items():
-        if isinstance(defaults[name], str):  # a choice such as side="right"
-            if not isinstance(value, str):
-                raise ConfigError(f"clip '{key}': {name}={value!r} must be a word (default '{defaults[name]}')")
-        elif value is not None and (isinstance(value, bool) or not isinstance(value, (int, float, np.number))
-                                    or not np.isfinite(value)):
-            raise ConfigError(f"clip '{key}': {name}={value!r} must be a finite number")
+    check_params(key, params)
     skel = Skeleton(shape)
     rng = np.random.default_rng(seed)
     plan = spec.make(skel, rng, PLAN_FPS, duration, **params)
@@ -86,6 +75,31 @@ def make_clip(name: str, seed: int = 0, fps: float = 60.0, duration_s: float | N
     source = {"kind": "procedural", "clip": key, "seed": int(seed),
               "params": {k: (v if isinstance(v, (str, bool)) else float(v)) for k, v in params.items()}}
     return Motion(fps=float(fps), local_quats=local, root_pos_m=root, name=key, shape=shape, source=source)
+
+
+def clip_params(name: str) -> dict:
+    """The parameters clip `name` accepts, with their defaults (None: drawn from the seed)."""
+    key = _canonical(name)
+    return {n: p.default for n, p in inspect.signature(CLIPS[key].make).parameters.items()
+            if n not in ("skel", "rng", "fps", "duration_s")}
+
+
+def check_params(name: str, params: dict) -> None:
+    """ConfigError unless every one of `params` is a parameter of clip `name` of the right kind
+    (a word where the default is a word, such as side="right"; a finite number otherwise)."""
+    key = _canonical(name)
+    defaults = clip_params(key)
+    unknown = set(params) - set(defaults)
+    if unknown:
+        raise ConfigError(f"clip '{key}' has no parameter {', '.join(sorted(unknown))}; "
+                          f"it accepts: {', '.join(sorted(defaults)) or 'none'}")
+    for param, value in params.items():
+        if isinstance(defaults[param], str):  # a choice such as side="right"
+            if not isinstance(value, str):
+                raise ConfigError(f"clip '{key}': {param}={value!r} must be a word (default '{defaults[param]}')")
+        elif value is not None and (isinstance(value, bool) or not isinstance(value, (int, float, np.number))
+                                    or not np.isfinite(value)):
+            raise ConfigError(f"clip '{key}': {param}={value!r} must be a finite number")
 
 
 def sample_at(local_quats: np.ndarray, root_pos_m: np.ndarray, fps: float) -> tuple[np.ndarray, np.ndarray]:
@@ -104,13 +118,78 @@ def sample_at(local_quats: np.ndarray, root_pos_m: np.ndarray, fps: float) -> tu
 
 
 def parse_sequence(text: str) -> list[tuple[str, float | None]]:
-    """'walk 4 s, sit down, sit still 10 s' -> [("walk", 4.0), ("sit_down", None), ...]."""
+    """'walk 4 s, sit down, sit still 10 s' -> [("walk", 4.0), ("sit_down", None), ...] (clip
+    parameters, if any, are checked and left out: `parse_sequence_items` returns them)."""
+    return [(name, duration) for name, duration, _ in parse_sequence_items(text)]
+
+
+def _split_items(text: str) -> list[str]:
+    """The items of a sequence: split at the commas outside parentheses (parameters have their own)."""
+    items, depth, start = [], 0, 0
+    for k, ch in enumerate(text):
+        if ch == "(":
+            depth += 1
+            if depth > 1:
+                raise ConfigError(f"sequence '{text}': nested parentheses")
+        elif ch == ")":
+            depth -= 1
+            if depth < 0:
+                raise ConfigError(f"sequence '{text}': ')' without '('")
+        elif ch == "," and depth == 0:
+            items.append(text[start:k])
+            start = k + 1
+    if depth:
+        raise ConfigError(f"sequence '{text}': '(' without ')'")
+    return items + [text[start:]]
+
+
+def _parse_params(part: str, body: str) -> dict:
+    """'speed_mps=1.3, side=left' -> {"speed_mps": 1.3, "side": "left"} (numbers as floats, else words)."""
+    params: dict = {}
+    for entry in body.split(","):
+        entry = entry.strip()
+        if not entry:
+            continue
+        m = re.fullmatch(r"([A-Za-z_]\w*)\s*=\s*(\S+)", entry)
+        if m is None:
+            raise ConfigError(f"sequence item '{part}': parameter '{entry}' is not name=value "
+                              f"(write e.g. 'walk 4 s (speed_mps=1.3)')")
+        name, text = m.group(1), m.group(2)
+        if name in params:
+            raise ConfigError(f"sequence item '{part}': parameter '{name}' given twice")
+        try:
+            value: float | str = float(text)
+        except ValueError:
+            value = text
+        if isinstance(value, float) and not np.isfinite(value):
+            raise ConfigError(f"sequence item '{part}': {name}={text} must be finite")
+        params[name] = value
+    return params
+
+
+def parse_sequence_items(text: str) -> list[tuple[str, float | None, dict]]:
+    """'walk 4 s (speed_mps=1.3, turn_rate_dps=10), sit down' ->
+    [("walk", 4.0, {"speed_mps": 1.3, "turn_rate_dps": 10.0}), ("sit_down", None, {})]: each item
+    a clip name, an optional duration and optional parameters of that clip in parentheses
+    (`make_clip`'s keyword arguments; unknown ones are refused, naming those the clip accepts)."""
     items = []
-    for part in text.split(","):
+    for part in _split_items(text):
         part = part.strip()
         if not part:
             continue
-        m = re.fullmatch(r"(.+?)(?:\s+(\S*\d\S*?)\s*(s|secs?|seconds?)?)?", part)
+        params: dict = {}
+        pm = re.fullmatch(r"([^()]*?)\s*\(([^()]*)\)", part)
+        if pm is not None:
+            head = pm.group(1)
+            params = _parse_params(part, pm.group(2))
+        elif "(" in part or ")" in part:
+            raise ConfigError(f"sequence item '{part}': parameters go last, in one pair of parentheses "
+                              f"(write e.g. 'walk 4 s (speed_mps=1.3)')")
+        else:
+            head = part
+        if not head:
+            raise ConfigError(f"sequence item '{part}': no clip name")
+        m = re.fullmatch(r"(.+?)(?:\s+(\S*\d\S*?)\s*(s|secs?|seconds?)?)?", head)
         name, secs, unit = m.group(1), m.group(2), m.group(3)
         if secs is not None:
             try:
@@ -126,7 +205,12 @@ def parse_sequence(text: str) -> list[tuple[str, float | None]]:
             duration = None
             if re.search(r"\d", name):
                 raise ConfigError(f"sequence item '{part}': cannot read its duration (write e.g. 'walk 4 s')")
-        items.append((_canonical(name), duration))
+        key = _canonical(name)
+        try:
+            check_params(key, params)
+        except ConfigError as exc:
+            raise ConfigError(f"sequence item '{part}': {exc}") from None
+        items.append((key, duration, params))
     if not items:
         raise ConfigError(f"sequence '{text}' names no clips")
     return items
@@ -143,20 +227,26 @@ def _align(motion: Motion, root_xy: np.ndarray, heading: float) -> Motion:
     return motion.with_(local_quats=local, root_pos_m=root)
 
 
-def sequence(items: str | list[tuple[str, float | None]], seed: int = 0, fps: float = 60.0,
+def sequence(items: str | list[tuple], seed: int = 0, fps: float = 60.0,
              shape: BodyShape | None = None) -> Motion:
-    """Clips chained end to start: each continues from where and how the previous one ended."""
-    plan = parse_sequence(items) if isinstance(items, str) else [(_canonical(n), d) for n, d in items]
+    """Clips chained end to start: each continues from where and how the previous one ended.
+    `items`: the sequence text, or (name, duration_s[, params]) tuples."""
+    if isinstance(items, str):
+        plan = parse_sequence_items(items)
+    else:
+        plan = [(_canonical(item[0]), item[1], dict(item[2]) if len(item) > 2 else {}) for item in items]
+    if not plan:
+        raise ConfigError("sequence names no clips")
     _check_seed(seed, "sequence")
     children = np.random.SeedSequence(seed).spawn(len(plan))
     state = CLIPS[plan[0][0]].start
     pieces: list[Motion] = []
-    for (name, duration), child in zip(plan, children):
+    for (name, duration, params), child in zip(plan, children):
         spec = CLIPS[name]
         if spec.start != state:
             raise ConfigError(f"sequence: '{name}' starts {spec.start} but the previous clip ends {state}")
         clip = make_clip(name, seed=int(child.generate_state(1)[0]), fps=fps, duration_s=duration,
-                         shape=shape)
+                         shape=shape, **params)
         if pieces:
             last = pieces[-1]
             clip = _align(clip, last.root_pos_m[-1, :2], float(heading_of(last.local_quats[-1, 0])))
@@ -164,8 +254,11 @@ def sequence(items: str | list[tuple[str, float | None]], seed: int = 0, fps: fl
         state = spec.end
     local = np.concatenate([pieces[0].local_quats] + [p.local_quats[1:] for p in pieces[1:]])
     root = np.concatenate([pieces[0].root_pos_m] + [p.root_pos_m[1:] for p in pieces[1:]])
-    name = " + ".join(n for n, _ in plan)
-    source = {"kind": "procedural", "sequence": [{"clip": n, "duration_s": d} for n, d in plan],
+    name = " + ".join(n for n, _, _ in plan)
+    source = {"kind": "procedural", "sequence": [{"clip": n, "duration_s": d} for n, d, _ in plan],
               "seed": int(seed)}
+    if any(params for _, _, params in plan):  # beside "sequence", whose form callers compare
+        source["params"] = [{k: (v if isinstance(v, str) else float(v)) for k, v in params.items()}
+                            for _, _, params in plan]
     return Motion(fps=float(fps), local_quats=local, root_pos_m=root, name=name,
                   shape=shape or BodyShape(), source=source)
