@@ -63,7 +63,11 @@ def run(spec, out: Path, workers: int) -> dict:
     return {"workers": workers, "sessions": m.totals["sessions"], "failed_sessions": m.totals["failed_sessions"],
             "frames": frames, "simulated_s": m.totals["duration_s"], "wall_s": round(wall, 2),
             "frames_per_s": round(frames / wall, 1), "frames_per_s_per_worker": round(frames / wall / workers, 1),
-            "bytes": m.totals["bytes"], "shas": [e["sha256"] for e in m.shards]}
+            "bytes": m.totals["bytes"],
+            # per CPU-second of the workers: what a worker makes when it has a core to itself
+            "frames_per_worker_cpu_s": round(frames / m.run.task_cpu_s, 1),
+            "core_share_per_worker": round(m.run.task_cpu_s / (wall * workers), 3),
+            "shas": [e["sha256"] for e in m.shards]}
 
 
 def main(argv: list[str] | None = None) -> int:

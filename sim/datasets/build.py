@@ -162,10 +162,11 @@ def _where(exc: BaseException) -> str:
 
 
 def _remote_make_shard(spec, task: ShardTask, out_dir: str, retries: int) -> dict:
-    """The Ray task: `make_shard` in a worker, with its wall time."""
-    start = time.perf_counter()
+    """The Ray task: `make_shard` in a worker, with its wall and CPU time."""
+    start, cpu = time.perf_counter(), time.process_time()
     entry = make_shard(spec, task, out_dir, retries)
-    return {"entry": entry, "wall_s": time.perf_counter() - start, "pid": os.getpid()}
+    return {"entry": entry, "wall_s": time.perf_counter() - start, "cpu_s": time.process_time() - cpu,
+            "pid": os.getpid()}
 
 
 # ----------------------------------------------------------------------------------------------
@@ -182,6 +183,8 @@ class RunStats:
     shard_errors: list[dict] = field(default_factory=list)  # shards whose task failed as a whole
     cleaned: list[str] = field(default_factory=list)   # stale temporary files removed
     frames_made: int = 0
+    task_s: float = 0.0      # wall time of the shard tasks, summed over workers
+    task_cpu_s: float = 0.0  # their CPU time (task_cpu_s / task_s < 1: the workers waited for a core)
     ray_start_s: float = 0.0
     wall_s: float = 0.0
 
@@ -534,6 +537,8 @@ def _run_tasks(spec, todo: list[ShardTask], existing: set[str], out_dir: Path, e
                 entries[task.file] = entry
                 (stats.remade if task.file in existing else stats.made).append(task.file)
                 stats.frames_made += entry["frames"]
+                stats.task_s += result["wall_s"]
+                stats.task_cpu_s += result["cpu_s"]
                 sessions_done += len(task.session_indices)
                 if sessions_done and sessions_done < sessions_left:  # total from the frames seen so far
                     bar.total = bar.n + entry["frames"] + int(stats.frames_made / sessions_done
