@@ -221,6 +221,8 @@ def _families(data: dict, families: dict) -> None:
      "procedural.params.walk.colour: unknown parameter; family 'walk' takes speed_mps, step_length_m, turn_rate_dps"),
     (lambda d: _families(d, {"walk": {"params": {"speed_mps": [0.9, 9.0]}}}), "procedural.params.walk: at"),
     (lambda d: _families(d, {"walk": {"params": {"speed_mps": []}}}), "params.walk.speed_mps: empty range"),
+    (lambda d: _families(d, {"side_step": {"params": {"direction": {"choice": ["left", "up"]}}}}),
+     "params.side_step: at {'direction': 'up'}: side_step direction='up': use 'left' or 'right'"),
     (lambda d: _families(d, {"walk": {"weight": 1, "colour": 1}}), "families.walk.colour: unknown key"),
     (lambda d: d["motions"]["sources"][0]["procedural"].update(params={"jog": {"speed_mps": 2}}),
      "params.jog: 'jog' is not one of the families"),

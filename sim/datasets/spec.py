@@ -362,11 +362,14 @@ def _read_family_params(value: dict, families: Dist, where: str, path: str) -> d
             kind = "str" if isinstance(accepted[name], str) else "number"
             dists[name] = read_dist(v, where, f"{fpath}.{name}", kind)
         numeric = [n for n, d in dists.items() if not isinstance(accepted[n], str)]
-        for end in ("low", "high"):  # the ends of every range at once, on each clip that takes them
+        words = [n for n in dists if n not in numeric]
+        # the ends of every range at once, then each word of a choice, on each clip that takes them
+        trials = [{n: getattr(dists[n], end) for n in numeric} for end in ("low", "high")]
+        trials += [{n: w} for n in words for w in dists[n].options()]
+        for trial in trials:
             for clip in clips:
                 taken = clip_params(clip)
-                values = {n: getattr(dists[n], end) for n in numeric if n in taken}
-                values.update({n: d.options()[0] for n, d in dists.items() if n not in numeric and n in taken})
+                values = {n: v for n, v in trial.items() if n in taken}
                 if not values:
                     continue
                 try:
