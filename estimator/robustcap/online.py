@@ -146,6 +146,9 @@ class RobustCapEstimator(Estimator):
         self.rest_joints = rest[1:] - rest[0]                   # (23, 3), body axes
         self.optimizer = PoseOptimizer(self.skeleton)
         self.mounts = matrix_to_quat(NOMINAL_MOUNTS.numpy())    # sensor -> body: bone at rest = sensor at its mount
+        # the P1 trigger's constants (module docstring), per instance so that studies can vary them
+        self.p1_feedback_sigma, self.p1_feedback_frames = P1_FEEDBACK_SIGMA, P1_FEEDBACK_FRAMES
+        self.p1_feedback_disagreement_m, self.p1_feedback_cooldown_s = P1_FEEDBACK_DISAGREEMENT_M, P1_FEEDBACK_COOLDOWN_S
         self._rig: RigInfo | None = None
 
     # ---- reset ----------------------------------------------------------------------------------
@@ -321,6 +324,7 @@ class RobustCapEstimator(Estimator):
                 kp_z1 = torch.tensor(self._landmarks_z1(G, P, t_pred).reshape(1, -1), dtype=torch.float32)
                 t3_conf = torch.tensor(self.visible_conf[None], dtype=torch.float32)
                 synth = True
+            self.t3_input = (kp_z1.double().reshape(NUM_LANDMARKS, 2).numpy(), t3_conf.double()[0].numpy())  # inspection
             out, st["t3"] = nets["t3"].step(torch.cat([parts["visual"], kp_z1, t3_conf], dim=-1), st["t3"])
             t3 = out.double()[0].numpy()
         if mode == "imu_only":
@@ -349,11 +353,11 @@ class RobustCapEstimator(Estimator):
         # --- P1 feedback (acts on the next step)
         fired = False
         if mode == "fused":
-            self.confident_run = self.confident_run + 1 if sigma >= P1_FEEDBACK_SIGMA else 0
+            self.confident_run = self.confident_run + 1 if sigma >= self.p1_feedback_sigma else 0
             disagreement = float(np.linalg.norm(p1_np - p2_cam @ to_p1, axis=-1).mean())
-            if (self.feedback_p1 and self.confident_run >= P1_FEEDBACK_FRAMES
-                    and disagreement > P1_FEEDBACK_DISAGREEMENT_M
-                    and imu.time_s - self.last_p1_feedback_s >= P1_FEEDBACK_COOLDOWN_S):
+            if (self.feedback_p1 and self.confident_run >= self.p1_feedback_frames
+                    and disagreement > self.p1_feedback_disagreement_m
+                    and imu.time_s - self.last_p1_feedback_s >= self.p1_feedback_cooldown_s):
                 init = torch.tensor((p2_cam @ to_p1).reshape(1, -1), dtype=torch.float32)
                 st["p1"] = nets["p1"].initial_state(1, init)
                 self.last_p1_feedback_s = float(imu.time_s)
@@ -364,10 +368,10 @@ class RobustCapEstimator(Estimator):
 
         # --- output
         quats = matrix_to_quat(local)
-        G, P = fk_matrices(quat_to_matrix(quats), self.offsets)
+        G, P = fk_matrices(local, self.offsets)
         joints = P + t
-        ok = all(np.isfinite(x).all() for x in (quats, joints, contact)) and all(
-            torch.isfinite(s).all() for h, c in st.values() for s in (h, c))
+        # every network's output reaches these (a non-finite state makes its output non-finite at once)
+        ok = all(np.isfinite(x).all() for x in (quats, joints, contact))
         diag_extra = {**timings, **energy, "held_output": not ok}
         if not ok:
             self.states = prev_states

@@ -61,13 +61,9 @@ def _ancestry() -> tuple[np.ndarray, np.ndarray]:
 
 
 STRICT, SELF_AND_UP = _ancestry()
-
-
-def skew(v: np.ndarray) -> np.ndarray:
-    """(..., 3) -> (..., 3, 3) cross-product matrices, [v]x w = v x w."""
-    z = np.zeros_like(v[..., 0])
-    return np.stack([z, -v[..., 2], v[..., 1], v[..., 2], z, -v[..., 0], -v[..., 1], v[..., 0], z],
-                    axis=-1).reshape(*v.shape, 3)
+LEVI_CIVITA = np.zeros((3, 3, 3))
+LEVI_CIVITA[0, 1, 2] = LEVI_CIVITA[1, 2, 0] = LEVI_CIVITA[2, 0, 1] = 1.0
+LEVI_CIVITA[0, 2, 1] = LEVI_CIVITA[2, 1, 0] = LEVI_CIVITA[1, 0, 2] = -1.0
 
 
 def fk_matrices(local_rotmat: np.ndarray, offsets_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -108,6 +104,7 @@ class PoseOptimizer:
         self.hinge_joint = np.array([JOINT_INDEX[j] for j, _, _ in HINGES])
         self.hinge_axis = np.array([a for _, a, _ in HINGES])
         self.hinge_sign = np.array([s for _, _, s in HINGES])
+        self.H_prior = np.diag(np.r_[np.full(3 * NUM_JOINTS, W_PRIOR), np.zeros(3)]) + DAMPING * np.eye(75)
 
     def flexion_rad(self, local_rotmat: np.ndarray) -> np.ndarray:
         """(4,) knee/elbow flexion angles (HINGES order, flexion positive): the first intrinsic angle of
@@ -129,10 +126,9 @@ class PoseOptimizer:
         lm = P[self.lm_body] + np.einsum("kij,kj->ki", G[self.lm_body], self.lm_pos)
         points = np.concatenate([P, lm])                                          # (57, 3)
         origins = P                                                               # body a rotates about joint a
-        d = points[:, None, :] - origins[None, :, :]                              # (57, 24, 3)
-        # d(point)/d(w_a) = -[d]x masked; then the translation columns (identity).
-        Jw = -skew(d) * self.point_mask[:, :, None, None]                         # (57, 24, 3, 3)
-        Jw = Jw.transpose(0, 2, 1, 3).reshape(len(points), 3, 3 * NUM_JOINTS)      # (57, 3, 72)
+        d = (points[:, None, :] - origins[None, :, :]) * self.point_mask[:, :, None]  # (57, 24, 3)
+        # d(point)/d(w_a) = w_a x d = -[d]x w_a (masked: a moves the point); then the translation columns.
+        Jw = np.einsum("kam,ijm->kiaj", d, LEVI_CIVITA).reshape(len(points), 3, 3 * NUM_JOINTS)  # (57, 3, 72)
         J_pts = np.concatenate([Jw, np.broadcast_to(np.eye(3), (len(points), 3, 3))], axis=2)  # (57, 3, 75)
         rows, res, terms = [], [], {}
 
@@ -158,10 +154,7 @@ class PoseOptimizer:
                 res.append(r2.reshape(-1))
                 terms["e_2d"] = float(r2.ravel() @ r2.ravel())
 
-        J_prior = np.zeros((3 * NUM_JOINTS, 75))
-        J_prior[:, :3 * NUM_JOINTS] = np.eye(3 * NUM_JOINTS) * np.sqrt(W_PRIOR)
-        rows.append(J_prior)
-        res.append(np.zeros(3 * NUM_JOINTS))
+        # E_prior's residual is the increment itself (zero at the start): W_PRIOR on the rotation diagonal of H.
         terms["e_prior"] = 0.0
 
         flex = self.flexion_rad(local_rotmat)
@@ -188,7 +181,7 @@ class PoseOptimizer:
 
         J = np.concatenate(rows)
         r = np.concatenate(res)
-        H = J.T @ J + DAMPING * np.eye(75)
+        H = J.T @ J + self.H_prior
         g = J.T @ r
         delta = -np.linalg.solve(H, g)
         dw = delta[:3 * NUM_JOINTS].reshape(NUM_JOINTS, 3)
