@@ -242,7 +242,8 @@ def test_simulate_spec_takes_the_motion_already_built():
     _same_streams(simulate_spec(spec), simulate_spec(spec, motion=motion))
     wrong = ((make_clip("walk", seed=3, duration_s=2.0, shape=spec.body), "not the spec's motion"),
              (sequence("walk 2 s", seed=4, shape=spec.body), "not the spec's motion"),
-             (motion.resample(50.0), "50.0 Hz"), (sequence("walk 2 s", seed=3), "was made for"))
+             (motion.resample(50.0), "50.0 Hz"), (sequence("walk 2 s", seed=3), "was made for"),
+             (sequence("walk 2 s (speed_mps=1.5)", seed=3, shape=spec.body), "not the spec's motion"))
     for other, problem in wrong:
         with pytest.raises(ConfigError, match=problem):
             simulate_spec(spec, motion=other)

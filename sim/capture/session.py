@@ -267,10 +267,14 @@ def _check_spec_motion(spec: SessionSpec, motion: Motion) -> None:
         raise ConfigError(f"{where}: motion '{motion.name}' was made for {motion.shape}, spec body is {spec.body}")
     source = motion.source or {}
     if want.procedural is not None:
-        from sim.motions.procedural.library import parse_sequence
+        from sim.motions.procedural.library import parse_sequence_items
 
-        plan = [{"clip": n, "duration_s": d} for n, d in parse_sequence(want.procedural)]
-        if source.get("kind") != "procedural" or source.get("sequence") != plan or source.get("seed") != want.seed:
+        items = parse_sequence_items(want.procedural)
+        plan = [{"clip": n, "duration_s": d} for n, d, _ in items]
+        params = [{k: (v if isinstance(v, str) else float(v)) for k, v in p.items()} for _, _, p in items]
+        same_params = source.get("params", [{}] * len(items)) == params
+        if (source.get("kind") != "procedural" or source.get("sequence") != plan or source.get("seed") != want.seed
+                or not same_params):
             raise ConfigError(f"{where}: motion '{motion.name}' (source {source.get('kind')}, seed "
                               f"{source.get('seed')}) is not the spec's motion (procedural '{want.procedural}', "
                               f"seed {want.seed}); give spec.motion.build(spec.body)")
