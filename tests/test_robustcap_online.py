@@ -86,8 +86,13 @@ def test_t3_is_fed_the_projected_pose_while_unseen(nets):
             lm = chain.forward_rotmat(torch.tensor(quat_to_matrix(e.local_quat))[None], torch.tensor(e.root_pos_cam_m)[None],
                                       chain.landmark_frames)[0].numpy()
             kp, conf = est.t3_input
-            np.testing.assert_allclose(kp, lm[:, :2] / lm[:, 2:], atol=1e-6)  # sigma 0: t = t_{k-1} + v dt exactly
-            assert ((conf > 0.3) & (conf <= 1)).all()
+            K = xsens.rig.camera.K
+            uv = lm[:, :2] / lm[:, 2:] * np.diag(K)[:2] + K[:2, 2]
+            inside = (uv >= 0).all(-1) & (uv <= [xsens.rig.camera.width, xsens.rig.camera.height]).all(-1)
+            assert inside.sum() > 20
+            # sigma 0: t = t_{k-1} + v dt exactly; landmarks outside the image are given as absent
+            np.testing.assert_allclose(kp[inside], (lm[:, :2] / lm[:, 2:])[inside], atol=1e-6)
+            assert ((conf[inside] > 0.3) & (conf[inside] <= 1)).all() and (conf[~inside] == 0).all()
     fed = np.array(fed)
     hold = 6  # keypoint_hold_s 0.1 s at 60 Hz: the last frame's keypoints stand this long
     assert fed[lo + hold:hi].all() and fed[lo + hold:hi].sum() > 40

@@ -24,8 +24,9 @@ Decisions (the paper and the authors' code leave them open):
 - T3 feedback (`feedback_t3`): while sigma < 0.7, T3 is fed the 33 landmarks of this step's pose
   (P3's rotations, the predicted translation t_{k-1} + v dt) projected on the Z=1 plane, with the
   confidences the detector gave each landmark while the person was last seen confidently (a running
-  mean over steps with sigma >= 0.8; SYNTH_CONFIDENCE before any), so that its hidden state keeps
-  following the person while unseen and re-enters at the right place.
+  mean over steps with sigma >= 0.8; SYNTH_CONFIDENCE before any), 0 (and the point 0) for landmarks
+  that project outside the image (a detector sees none there: out of view is not occlusion), so
+  that its hidden state keeps following the person while unseen and re-enters at the right place.
 - Inputs: an unusable IMU sample (invalid or non-finite) holds that sensor's last usable one
   (`imu_held`); before any usable one, the sensor's bone is taken at rest. Keypoints that are not
   finite or lie more than KEYPOINT_MARGIN image sizes outside the image get confidence 0 (no
@@ -50,12 +51,12 @@ import torch
 
 from estimator.interface import CameraFrame, Diagnostics, Estimate, Estimator, ImuSample, RigInfo
 from estimator.robustcap.config import VARIANTS, RobustCapConfig
-from estimator.robustcap.features import (KeypointHold, NOMINAL_MOUNTS, hold_frames, imu_features,
+from estimator.robustcap.features import (KeypointHold, NOMINAL_MOUNTS, bone_orientations, hold_frames, imu_features,
                                           variant_imu_inputs)
 from estimator.robustcap.networks import (FUSION_HIGH, FUSION_LOW, RobustCapNetworks, fusion_weight,
                                           supporting_foot_velocity, translation_filter)
-from estimator.robustcap.optimize import PoseOptimizer, fk_matrices
-from estimator.rotations import sixd_to_matrix
+from estimator.robustcap.optimize import MIN_DEPTH_M, PoseOptimizer, fk_matrices
+from estimator.rotations import matrix_to_quat_wxyz, sixd_to_matrix
 from sim.body.anatomy import NUM_IMUS, NUM_LANDMARKS, ROOT_IMU_INDEX
 from sim.body.skeleton import JOINT_INDEX, NUM_JOINTS, Skeleton
 from sim.errors import ConfigError
@@ -165,6 +166,7 @@ class RobustCapEstimator(Estimator):
         self.dt = 1.0 / float(rig.imu_rate_hz)
         cam = rig.camera
         self.image_size = np.array([cam.width, cam.height], float)
+        self.K = np.asarray(cam.K, float)
         self.hold = KeypointHold(cam.K, cam.distortion, hold_frames(rig.imu_rate_hz, self.config.keypoint_hold_s))
         self.q_held = self.mounts.copy()
         self.a_held = np.zeros((NUM_IMUS, 3))
@@ -235,13 +237,18 @@ class RobustCapEstimator(Estimator):
             self.root_cam = R
         return self.root_cam
 
-    def _landmarks_z1(self, G: np.ndarray, P: np.ndarray, t: np.ndarray) -> np.ndarray:
+    def _landmarks_z1(self, G: np.ndarray, P: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(33, 2) landmarks of the pose (global rotations G, root-relative joints P, camera frame) at
-        translation t, projected on the Z=1 plane (depth clipped to the optimiser's minimum)."""
+        translation t, projected on the Z=1 plane (depth clipped to the optimiser's minimum), and
+        (33,) whether each falls inside the image in front of the camera (pinhole bounds check)."""
         opt = self.optimizer
         lm = P[opt.lm_body] + np.einsum("kij,kj->ki", G[opt.lm_body], opt.lm_pos) + t
-        z = np.maximum(lm[:, 2], 0.2)
-        return lm[:, :2] / z[:, None]
+        z = np.maximum(lm[:, 2], MIN_DEPTH_M)
+        xy = lm[:, :2] / z[:, None]
+        K = self.K
+        uv = xy * np.array([K[0, 0], K[1, 1]]) + np.array([K[0, 2], K[1, 2]])
+        inside = (lm[:, 2] > MIN_DEPTH_M) & (uv >= 0).all(-1) & (uv <= self.image_size).all(-1)
+        return xy, inside
 
     # ---- step -------------------------------------------------------------------------------------
 
@@ -309,7 +316,7 @@ class RobustCapEstimator(Estimator):
             logits, st["t1"] = nets["t1"].step(parts["body"], st["t1"])
             contact = torch.sigmoid(logits).double()[0].numpy()
             v, st["t2"] = nets["t2"].step(parts["body"], st["t2"])
-            v_net = v.double()[0].numpy() @ to_p1.T
+            v_net = v.double()[0].numpy() @ cam_root.T  # T2 is trained on the root-frame velocity in every variant
             feet = P[FEET]
             prev = feet if self.foot_prev is None else self.foot_prev
             v_cam = supporting_foot_velocity(torch.as_tensor(prev), torch.as_tensor(feet), torch.as_tensor(contact),
@@ -321,8 +328,9 @@ class RobustCapEstimator(Estimator):
             t_pred = (np.array([0.0, 0.0, REST_DEPTH_M]) if self.t is None else self.t) + v_cam * self.dt
             kp_z1, t3_conf = kpf["kp_z1"].reshape(1, -1).float(), conf
             if self.feedback_t3 and sigma < FUSION_LOW and self.t is not None:
-                kp_z1 = torch.tensor(self._landmarks_z1(G, P, t_pred).reshape(1, -1), dtype=torch.float32)
-                t3_conf = torch.tensor(self.visible_conf[None], dtype=torch.float32)
+                xy, inside = self._landmarks_z1(G, P, t_pred)
+                kp_z1 = torch.tensor((xy * inside[:, None]).reshape(1, -1), dtype=torch.float32)
+                t3_conf = torch.tensor((self.visible_conf * inside)[None], dtype=torch.float32)
                 synth = True
             self.t3_input = (kp_z1.double().reshape(NUM_LANDMARKS, 2).numpy(), t3_conf.double()[0].numpy())  # inspection
             out, st["t3"] = nets["t3"].step(torch.cat([parts["visual"], kp_z1, t3_conf], dim=-1), st["t3"])
@@ -342,9 +350,10 @@ class RobustCapEstimator(Estimator):
         if self.optimization:
             target = np.concatenate([np.zeros((1, 3)), fused_cam]) + t
             has_kp = sigma > 0
-            bones = quat_to_matrix(self.q_held) @ NOMINAL_MOUNTS.numpy().transpose(0, 2, 1)
+            bones = bone_orientations(torch.from_numpy(self.q_held)).numpy()       # bone -> IMU global
             res = self.optimizer.step(local, t, target, kpf["kp_z1"][0].numpy() if has_kp else None,
-                                      kpf["conf"][0].numpy() if has_kp else None, self.C @ bones, self.ever_ok)
+                                      kpf["conf"][0].numpy() if has_kp else None, self.C @ bones, self.ever_ok,
+                                      fk=(G, P))
             if np.isfinite(res.local_rotmat).all() and np.isfinite(res.root_pos_m).all():
                 local, t = res.local_rotmat, res.root_pos_m
                 energy = {"energy_before": res.energy_before, "energy_after_model": res.energy_model}
@@ -367,7 +376,7 @@ class RobustCapEstimator(Estimator):
                 self.visible_conf += VISIBLE_CONF_RATE * (kpf["conf"][0].numpy() - self.visible_conf)
 
         # --- output
-        quats = matrix_to_quat(local)
+        quats = matrix_to_quat_wxyz(torch.from_numpy(local)).numpy()
         G, P = fk_matrices(local, self.offsets)
         joints = P + t
         # every network's output reaches these (a non-finite state makes its output non-finite at once)

@@ -34,7 +34,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial.transform import Rotation
+import roma
+import torch
 
 from sim.body.anatomy import IMU_BODY, IMU_NAMES, landmark_sites
 from sim.body.skeleton import JOINT_INDEX, NUM_JOINTS, PARENTS, Skeleton
@@ -116,12 +117,14 @@ class PoseOptimizer:
 
     def step(self, local_rotmat: np.ndarray, root_pos_m: np.ndarray, target_joints_m: np.ndarray,
              keypoints_z1: np.ndarray | None, confidence: np.ndarray | None,
-             imu_bone_rotmat: np.ndarray | None, imu_ok: np.ndarray | None) -> OptimizationResult:
+             imu_bone_rotmat: np.ndarray | None, imu_ok: np.ndarray | None,
+             fk: tuple[np.ndarray, np.ndarray] | None = None) -> OptimizationResult:
         """One step from the network pose `local_rotmat` (24, 3, 3) at `root_pos_m` (3,) (camera frame).
         target_joints_m (24, 3): the network's joints in the camera frame (E_3D); keypoints_z1 (33, 2)
         and confidence (33,) on the Z=1 plane, or None (no E_2D); imu_bone_rotmat (6, 3, 3) the IMU
-        bone orientations in the camera frame and imu_ok (6,) which to use, or None (no E_ori)."""
-        G, P = fk_matrices(local_rotmat, self.offsets)
+        bone orientations in the camera frame and imu_ok (6,) which to use, or None (no E_ori); `fk`:
+        fk_matrices(local_rotmat) if the caller has it."""
+        G, P = fk if fk is not None else fk_matrices(local_rotmat, self.offsets)
         P = P + root_pos_m
         lm = P[self.lm_body] + np.einsum("kij,kj->ki", G[self.lm_body], self.lm_pos)
         points = np.concatenate([P, lm])                                          # (57, 3)
@@ -171,7 +174,8 @@ class PoseOptimizer:
 
         if imu_bone_rotmat is not None and imu_ok is not None and imu_ok.any():
             b = self.imu_body[imu_ok]
-            ro = Rotation.from_matrix(G[b] @ imu_bone_rotmat[imu_ok].transpose(0, 2, 1)).as_rotvec() * np.sqrt(W_ORI)
+            ro = roma.rotmat_to_rotvec(torch.from_numpy(G[b] @ imu_bone_rotmat[imu_ok].transpose(0, 2, 1))).numpy()
+            ro = ro * np.sqrt(W_ORI)
             Jo = np.zeros((len(b), 3, 75))
             Jo[:, :, :3 * NUM_JOINTS] = (SELF_AND_UP[b][:, None, :, None] * np.eye(3)[None, :, None, :]).reshape(
                 len(b), 3, 3 * NUM_JOINTS) * np.sqrt(W_ORI)
@@ -194,7 +198,7 @@ class PoseOptimizer:
         after = float(np.sum((r + J @ delta) ** 2))
         # Apply: body k turns by the composition of its own and its ancestors' increments (first order:
         # their sum), then locals from the new globals.
-        E = Rotation.from_rotvec(SELF_AND_UP @ dw).as_matrix()
+        E = roma.rotvec_to_rotmat(torch.from_numpy(SELF_AND_UP @ dw)).numpy()
         G2 = E @ G
         local = np.empty_like(local_rotmat)
         local[0] = G2[0]
