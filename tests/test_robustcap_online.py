@@ -48,7 +48,7 @@ def test_robustcap_passes_the_contract_check_on_quick_weights(nets):
 @pytest.mark.parametrize("name", [n for n in ESTIMATORS if n != "robustcap"])
 def test_each_variant_runs_with_its_own_parts(name, nets):
     _, xsens = check_sessions()
-    out = _run(_make(name, nets), xsens)
+    out = _run(_make(name, nets), xsens, xsens.steps[:100])  # 1.7 s: 50 camera frames
     d = [e.diagnostics for e in out]
     arrays = np.concatenate([np.concatenate([e.local_quat.ravel(), e.joint_pos_cam_m.ravel()]) for e in out])
     assert np.isfinite(arrays).all()
@@ -112,10 +112,11 @@ def test_p1_feedback_fires_when_confident_branches_disagree_with_a_cooldown(nets
             states.append(est.states["p1"][0].clone())
     assert len(times) >= 2 and np.diff(times).min() >= est.p1_feedback_cooldown_s - 1e-9
     assert times[0] >= ideal.steps[est.p1_feedback_frames - 1][0].time_s
+    first = next(k for k, (imu, _) in enumerate(ideal.steps) if imu.time_s == times[0])
     est2 = make("robustcap", weights=nets["robustcap"])
     est2.p1_feedback_disagreement_m = 1.0  # never disagree that much: never fires
-    assert not any(e.diagnostics.feedback_p1 for e in _run(est2, ideal))
-    # The re-initialised state is P1's init network on P2's joints: not the state P1 would have reached.
+    assert not any(e.diagnostics.feedback_p1 for e in _run(est2, ideal, ideal.steps[:first + 1]))
+    # The re-initialised state is P1's init network on P2's joints, not the state P1 would have reached.
     assert not torch.equal(states[0], est2.states["p1"][0])
 
 

@@ -62,9 +62,6 @@ def _ancestry() -> tuple[np.ndarray, np.ndarray]:
 
 
 STRICT, SELF_AND_UP = _ancestry()
-LEVI_CIVITA = np.zeros((3, 3, 3))
-LEVI_CIVITA[0, 1, 2] = LEVI_CIVITA[1, 2, 0] = LEVI_CIVITA[2, 0, 1] = 1.0
-LEVI_CIVITA[0, 2, 1] = LEVI_CIVITA[2, 1, 0] = LEVI_CIVITA[1, 0, 2] = -1.0
 
 
 def fk_matrices(local_rotmat: np.ndarray, offsets_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -126,12 +123,16 @@ class PoseOptimizer:
         fk_matrices(local_rotmat) if the caller has it."""
         G, P = fk if fk is not None else fk_matrices(local_rotmat, self.offsets)
         P = P + root_pos_m
-        lm = P[self.lm_body] + np.einsum("kij,kj->ki", G[self.lm_body], self.lm_pos)
+        lm = P[self.lm_body] + (G[self.lm_body] @ self.lm_pos[:, :, None])[:, :, 0]
         points = np.concatenate([P, lm])                                          # (57, 3)
         origins = P                                                               # body a rotates about joint a
         d = (points[:, None, :] - origins[None, :, :]) * self.point_mask[:, :, None]  # (57, 24, 3)
         # d(point)/d(w_a) = w_a x d = -[d]x w_a (masked: a moves the point); then the translation columns.
-        Jw = np.einsum("kam,ijm->kiaj", d, LEVI_CIVITA).reshape(len(points), 3, 3 * NUM_JOINTS)  # (57, 3, 72)
+        Jw = np.zeros((len(points), 3, NUM_JOINTS, 3))
+        Jw[:, 0, :, 1], Jw[:, 0, :, 2] = d[..., 2], -d[..., 1]
+        Jw[:, 1, :, 0], Jw[:, 1, :, 2] = -d[..., 2], d[..., 0]
+        Jw[:, 2, :, 0], Jw[:, 2, :, 1] = d[..., 1], -d[..., 0]
+        Jw = Jw.reshape(len(points), 3, 3 * NUM_JOINTS)                          # (57, 3, 72)
         J_pts = np.concatenate([Jw, np.broadcast_to(np.eye(3), (len(points), 3, 3))], axis=2)  # (57, 3, 75)
         rows, res, terms = [], [], {}
 
@@ -152,7 +153,7 @@ class PoseOptimizer:
                 Jpi = np.zeros((len(zu), 2, 3))
                 Jpi[:, 0, 0] = Jpi[:, 1, 1] = 1.0 / zu
                 Jpi[:, :, 2] = -proj / zu[:, None]
-                J2 = np.einsum("kij,kjn->kin", Jpi, J_pts[NUM_JOINTS:][use]) * w[:, None, None]
+                J2 = (Jpi @ J_pts[NUM_JOINTS:][use]) * w[:, None, None]
                 rows.append(J2.reshape(-1, 75))
                 res.append(r2.reshape(-1))
                 terms["e_2d"] = float(r2.ravel() @ r2.ravel())
