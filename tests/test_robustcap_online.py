@@ -169,3 +169,23 @@ def test_weights_errors(tmp_path, monkeypatch, nets):
         RobustCapEstimator(nets["robustcap"], mode="vision_only")
     with pytest.raises(ConfigError, match="needs a camera"):
         make("robustcap", weights=nets["robustcap"]).reset(dataclasses.replace(check_sessions()[0].rig, camera=None))
+
+
+def test_a_non_finite_network_output_holds_the_last_good_estimate(nets):
+    """Inputs are cleaned before the networks; should an output still be non-finite (here: P3's
+    output layer poisoned with NaN after 30 steps), the last good estimate is returned, flagged."""
+    import copy
+
+    _, xsens = check_sessions()
+    model = copy.deepcopy(nets["robustcap"])
+    est = make("robustcap", weights=model)
+    est.reset(xsens.rig)
+    good = [est.step(imu, f) for imu, f in xsens.steps[:30]]
+    with torch.no_grad():
+        model.nets["p3"].out.bias[:] = float("nan")
+    held = [est.step(imu, f) for imu, f in xsens.steps[30:40]]
+    for e in held:
+        assert e.diagnostics.extra["held_output"] and np.isfinite(e.joint_pos_cam_m).all()
+        np.testing.assert_array_equal(e.joint_pos_cam_m, good[-1].joint_pos_cam_m)
+        assert e.time_s > good[-1].time_s
+    assert not any(e.diagnostics.extra["held_output"] for e in good)
