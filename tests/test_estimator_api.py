@@ -15,6 +15,7 @@ import torch
 import estimator
 from estimator import Diagnostics, Estimate, Estimator, EstimatorCheckError, check_estimator, make, names, register, run_estimator, unregister
 from estimator.check import check_sessions
+from estimator.registry import tags
 from estimator.rotations import matrix_to_quat_wxyz, matrix_to_sixd, quat_wxyz_to_matrix, sixd_to_matrix
 from sim.body.anatomy import IMU_NAMES, ROOT_IMU_INDEX, imu_sites
 from sim.body.kinematics import forward_kinematics
@@ -165,8 +166,22 @@ def recording():
     return simulate(walk, setup, seed=5)
 
 
+def _weights_missing(name: str) -> bool:
+    """A RobustCap-family estimator whose trained weights are not shipped yet (issue 9); here it is
+    checked once they ship (tests/test_robustcap_online.py checks `robustcap` on quick weights)."""
+    if "robustcap" not in tags(name):
+        return False
+    from estimator.robustcap import ESTIMATORS
+    from estimator.robustcap.online import weights_path
+
+    return not weights_path(ESTIMATORS[name][1]).is_file()
+
+
 @pytest.mark.parametrize("name", names())
 def test_every_registered_estimator_passes_the_check(name):
+    if _weights_missing(name):
+        pytest.skip(f"'{name}': trained weights not shipped yet (issue 9); "
+                    "tests/test_robustcap_online.py checks robustcap on quick weights")
     check_estimator(name)
 
 
