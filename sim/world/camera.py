@@ -162,18 +162,13 @@ class PinholeCamera:
         return rays / np.linalg.norm(rays, axis=1, keepdims=True)
 
     @cached_property
-    def _lens(self) -> tuple[int, int, np.ndarray, np.ndarray | None, np.ndarray | None]:
-        """The pinhole image MuJoCo renders (it has no lens model), and the map that turns it into
-        this camera's distorted image: (canvas width, canvas height, canvas K, map_x, map_y), maps
-        (H, W) float32 giving for each output pixel where to sample the canvas (None: no distortion).
-
-        The canvas keeps the focal lengths and is enlarged (or shrunk) to the box where the rays of
-        all output pixels land, plus a 2-pixel margin for interpolation."""
+    def _lens_grid(self) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """Where the rays of a coarse pixel grid land on the pinhole plane, in pixels of this
+        camera's K: (grid u, grid v, (len(v), len(u), 2)); None without distortion. The lens map is
+        smooth, so interpolating this grid bilinearly (`_lens_samples`) leaves under 0.02 px."""
         if not self.distortion:
-            return self.width, self.height, self.K, None, None
+            return None
         where = f"camera '{self.name}'"
-        # Undistort a coarse grid exactly (iteratively), then interpolate it bilinearly to every
-        # pixel: the lens map is smooth, so 4-pixel steps leave an error under 0.02 px.
         step = _LENS_GRID_PX
         gu = np.arange(0, self.width - 1 + step, step, dtype=float)
         gv = np.arange(0, self.height - 1 + step, step, dtype=float)
@@ -188,15 +183,37 @@ class PinholeCamera:
         if error_px > 0.05:
             raise ConfigError(f"{where}: distortion {tuple(self.distortion)} does not invert over the "
                               f"{self.width}x{self.height} image (round trip {error_px:.3g} px); it is too strong")
-        coarse = (xy * np.diag(self.K)[:2] + self.K[:2, 2]).reshape(len(gv), len(gu), 2)
-        fu, fv = np.arange(self.width) / step, np.arange(self.height) / step
+        return gu, gv, (xy * np.diag(self.K)[:2] + self.K[:2, 2]).reshape(len(gv), len(gu), 2)
+
+    def _lens_samples(self, columns: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        """The grid interpolated bilinearly at output pixels (rows x columns): (len(rows), len(columns), 2)
+        float32. The same arithmetic for any subset, so a subset's values equal the full map's."""
+        gu, gv, coarse = self._lens_grid
+        fu, fv = columns / _LENS_GRID_PX, rows / _LENS_GRID_PX
         i, j = np.minimum(fu.astype(int), len(gu) - 2), np.minimum(fv.astype(int), len(gv) - 2)
         a, b = (fu - i)[None, :, None], (fv - j)[:, None, None]
         rows0, rows1 = coarse[j], coarse[j + 1]
-        full = ((1 - b) * ((1 - a) * rows0[:, i] + a * rows0[:, i + 1])
+        return ((1 - b) * ((1 - a) * rows0[:, i] + a * rows0[:, i + 1])
                 + b * ((1 - a) * rows1[:, i] + a * rows1[:, i + 1])).astype(np.float32)
-        lo = np.floor(full.reshape(-1, 2).min(axis=0)) - 2
-        hi = np.ceil(full.reshape(-1, 2).max(axis=0)) + 2
+
+    @cached_property
+    def _canvas(self) -> tuple[int, int, np.ndarray, np.ndarray]:
+        """The pinhole image MuJoCo renders (it has no lens model): (width, height, K, offset (2,)
+        float32 from this camera's pinhole pixels to the canvas's). Without distortion, the camera's
+        own image. With it, the focal lengths are kept and the image is enlarged (or shrunk) to the
+        box where the rays of all output pixels land, plus a 2-pixel margin for interpolation.
+
+        The interpolated map is bilinear in each grid cell, so its extremes lie at cell corners:
+        the grid columns and rows inside the image and its last column and row. Sampling only those
+        gives the box of the full map exactly, without making the map (only rendering needs it)."""
+        if not self.distortion:
+            return self.width, self.height, self.K, np.zeros(2, np.float32)
+        where = f"camera '{self.name}'"
+        corners_u = np.union1d(np.arange(0, self.width, _LENS_GRID_PX), [self.width - 1]).astype(float)
+        corners_v = np.union1d(np.arange(0, self.height, _LENS_GRID_PX), [self.height - 1]).astype(float)
+        at_corners = self._lens_samples(corners_u, corners_v).reshape(-1, 2)
+        lo = np.floor(at_corners.min(axis=0)) - 2
+        hi = np.ceil(at_corners.max(axis=0)) + 2
         cw, ch = int(hi[0] - lo[0]) + 1, int(hi[1] - lo[1]) + 1
         if max(cw, ch) > MAX_CANVAS_PX:
             raise ConfigError(f"{where}: distortion {tuple(self.distortion)} needs a {cw}x{ch} pinhole render "
@@ -204,18 +221,22 @@ class PinholeCamera:
         K = self.K.copy()
         K[0, 2] -= lo[0]
         K[1, 2] -= lo[1]
-        full = full - lo.astype(np.float32)
-        return cw, ch, K, np.ascontiguousarray(full[..., 0]), np.ascontiguousarray(full[..., 1])
+        return cw, ch, K, lo.astype(np.float32)
 
     @property
     def render_size(self) -> tuple[int, int]:
         """(width, height) of the pinhole image rendered before the lens is applied."""
-        return self._lens[0], self._lens[1]
+        return self._canvas[0], self._canvas[1]
 
-    @property
+    @cached_property
     def lens_map(self) -> tuple[np.ndarray, np.ndarray] | None:
-        """cv2.remap maps from the rendered pinhole image to this camera's image; None without distortion."""
-        return None if self._lens[3] is None else (self._lens[3], self._lens[4])
+        """cv2.remap maps (H, W) float32 from the rendered pinhole image to this camera's image: for
+        each output pixel, where to sample the canvas; None without distortion."""
+        if not self.distortion:
+            return None
+        full = self._lens_samples(np.arange(self.width, dtype=float), np.arange(self.height, dtype=float))
+        full = full - self._canvas[3]
+        return np.ascontiguousarray(full[..., 0]), np.ascontiguousarray(full[..., 1])
 
     def mjcf_attributes(self) -> dict:
         """Attributes of an equivalent MuJoCo <camera> (MuJoCo looks along -z with y up), for the
@@ -225,7 +246,7 @@ class PinholeCamera:
         its pixel i spans [i, i+1), so OpenCV's (cx, cy) maps to W/2 - (cx + 1/2), H/2 - (cy + 1/2)."""
         R = self.rotation_cam_to_world
         x_mj, y_mj = R[:, 0], -R[:, 1]
-        width, height, K = self._lens[:3]
+        width, height, K = self._canvas[:3]
         fmt = lambda v: " ".join(f"{float(a):.9g}" for a in np.ravel(v))  # noqa: E731
         return {
             "pos": fmt(self.position_m),
