@@ -39,6 +39,12 @@ from sim.world.scene import Box, RayShading, Scene, build_scene  # noqa: E402
 from sim.sensors.visibility import RayVisibility, RenderVisibility  # noqa: E402
 
 
+def _timed(call) -> float:
+    start = time.perf_counter()
+    call()
+    return time.perf_counter() - start
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--seconds", type=float, default=30.0)
@@ -94,14 +100,12 @@ def main() -> int:
      results["rgb_render_320x240_with_lens_frames_per_s"]) = render_rates(sm_lens, lens, min(F, 100))
 
     rec = replay(make_clip("walk", seed=0, duration_s=args.seconds, fps=60.0))
-    start = time.perf_counter()
-    apply_imu_errors(rec["imu_accel_ideal_mps2"], rec["imu_gyro_ideal_radps"], rec["imu_quat_ideal"],
-                     rec["gt_imu_pos_m"], 60.0, "xsens", "filter", seed=0)
-    results["imu_filter_mode_6_sensors_60hz_x_real_time"] = round(args.seconds / (time.perf_counter() - start), 1)
-    start = time.perf_counter()
-    apply_imu_errors(rec["imu_accel_ideal_mps2"], rec["imu_gyro_ideal_radps"], rec["imu_quat_ideal"],
-                     rec["gt_imu_pos_m"], 60.0, "xsens", "parametric", seed=0)
-    results["imu_parametric_mode_6_sensors_60hz_x_real_time"] = round(args.seconds / (time.perf_counter() - start))
+    for mode in ("filter", "parametric"):
+        # Best of 3 calls: the first of a process also loads the filter's compiled loop (numba, once).
+        best = min(_timed(lambda: apply_imu_errors(rec["imu_accel_ideal_mps2"], rec["imu_gyro_ideal_radps"],
+                                                   rec["imu_quat_ideal"], rec["gt_imu_pos_m"], 60.0, "xsens", mode,
+                                                   seed=0)) for _ in range(3))
+        results[f"imu_{mode}_mode_6_sensors_60hz_x_real_time"] = round(args.seconds / best)
     print(json.dumps(results, indent=2))
     return 0
 
