@@ -12,6 +12,7 @@ import os
 import shutil
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 import pytest
@@ -247,3 +248,42 @@ def test_a_shard_that_cannot_be_written_is_reported_and_the_rest_kept(made, tiny
     assert not again.complete and blocked not in [e["file"] for e in again.shards]
     assert sorted(again.run.skipped) == sorted(e["file"] for e in made.shards if e["file"] != blocked)
     assert load_manifest(out).totals["shard_errors"] == again.totals["shard_errors"]
+
+
+def test_a_rerun_after_the_process_was_killed_completes_the_same_dataset(ray_instance, tiny, tmp_path):
+    """A real kill: make_dataset.py (its own Ray instance, one worker, one session per shard) is
+    killed with SIGKILL once its manifest lists a shard; a rerun keeps what was recorded, makes the
+    rest, and gives the shards an uninterrupted run gives."""
+    import signal
+    import time
+
+    import yaml
+
+    spec_file = tmp_path / "tiny1.yaml"
+    spec_file.write_text(yaml.safe_dump({**yaml.safe_load(TINY.read_text()), "sessions_per_shard": 1}))
+    spec = load_dataset_spec(spec_file)
+    out = tmp_path / "killed"
+    ray_tmp = Path(tempfile.mkdtemp(prefix="rk"))  # short: Ray's socket paths must fit 107 bytes
+    env = {**os.environ, **WORKER_ENV, "RAY_TMPDIR": str(ray_tmp)}
+    proc = subprocess.Popen([sys.executable, str(SCRIPT), str(spec_file), "--out", str(out), "--workers", "1",
+                             "--quiet"], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and proc.poll() is None:
+            if (out / MANIFEST_NAME).is_file() and json.loads((out / MANIFEST_NAME).read_text())["shards"]:
+                break
+            time.sleep(0.05)
+        assert proc.poll() is None, "make_dataset finished before it could be killed"
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=30)
+    finally:  # Ray's own daemons of that run (named by its temporary folder)
+        subprocess.run(["pkill", "-9", "-f", str(ray_tmp)], check=False)
+        shutil.rmtree(ray_tmp, ignore_errors=True)
+    recorded = {e["file"] for e in json.loads((out / MANIFEST_NAME).read_text())["shards"]}
+    assert 0 < len(recorded) < len(plan(spec))
+    again = make_dataset(spec, out, workers=2, progress=False)
+    assert again.complete and recorded <= set(again.run.skipped)
+    assert set(again.run.made) | set(again.run.remade) == {e["file"] for e in again.shards} - set(again.run.skipped)
+    fresh = make_dataset(spec, tmp_path / "fresh", workers=2, progress=False)
+    assert _shas(out) == _shas(tmp_path / "fresh") and len(fresh.shards) == len(plan(spec))
