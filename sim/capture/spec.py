@@ -165,10 +165,9 @@ class SessionSpec:
         return dataclasses.replace(self, seed=seed)
 
 
-def load_spec(path: str | Path) -> SessionSpec:
-    """A SessionSpec from a .json, .yaml or .yml file; errors name the file, the key and the problem."""
-    path = Path(path)
-    where = f"spec file '{path}'"
+def read_settings_file(path: Path, where: str) -> dict:
+    """The top-level object of a .json, .yaml or .yml settings file (session and dataset specs);
+    one ConfigError starting with `where` for a missing, unreadable or malformed file."""
     if path.suffix.lower() not in (".json", ".yaml", ".yml"):
         raise ConfigError(f"{where}: unknown file type '{path.suffix}' (use .json, .yaml or .yml)")
     try:
@@ -191,6 +190,14 @@ def load_spec(path: str | Path) -> SessionSpec:
             raise ConfigError(f"{where}: not valid YAML: {exc}") from None
     if not isinstance(data, dict):
         raise ConfigError(f"{where}: the top level must be an object of settings, not {type(data).__name__}")
+    return data
+
+
+def load_spec(path: str | Path) -> SessionSpec:
+    """A SessionSpec from a .json, .yaml or .yml file; errors name the file, the key and the problem."""
+    path = Path(path)
+    where = f"spec file '{path}'"
+    data = read_settings_file(path, where)
     motion = data.get("motion")
     if isinstance(motion, dict) and isinstance(motion.get("file"), str) and not Path(motion["file"]).is_absolute():
         # a motion file named in a spec file is found next to it, wherever the spec is run from

@@ -33,7 +33,7 @@ import numpy as np
 from sim.body.anatomy import IMU_NAMES
 from sim.body.skeleton import BodyShape
 from sim.capture.faults import KINDS as FAULT_KINDS
-from sim.capture.spec import OCCLUDER_TYPES, _describe, _fail, from_jsonable, to_jsonable
+from sim.capture.spec import OCCLUDER_TYPES, _describe, _fail, from_jsonable, read_settings_file, to_jsonable
 from sim.errors import ConfigError, TestbedError
 from sim.sensors.detector import DETECTOR_PROFILES
 from sim.sensors.imu_errors import PROFILES as IMU_PROFILES
@@ -1080,28 +1080,7 @@ def load_dataset_spec(path: str | Path) -> DatasetSpec:
     the spec file's folder. Errors name the file, the key path and the problem."""
     path = Path(path)
     where = f"dataset spec '{path}'"
-    if path.suffix.lower() not in (".json", ".yaml", ".yml"):
-        raise ConfigError(f"{where}: unknown file type '{path.suffix}' (use .json, .yaml or .yml)")
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ConfigError(f"{where}: no such file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError(f"{where}: cannot be read ({exc})") from None
-    if path.suffix.lower() == ".json":
-        try:
-            data = json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise ConfigError(f"{where}: not valid JSON: {exc.msg} at line {exc.lineno}, column {exc.colno}") from None
-    else:
-        import yaml
-
-        try:
-            data = yaml.safe_load(text)
-        except yaml.YAMLError as exc:
-            raise ConfigError(f"{where}: not valid YAML: {exc}") from None
-    if not isinstance(data, dict):
-        raise ConfigError(f"{where}: the top level must be an object of settings, not {type(data).__name__}")
+    data = read_settings_file(path, where)
     data = {**data, "base_dir": str(path.parent.resolve())}
     return DatasetSpec.from_dict(data, where)
 
