@@ -25,24 +25,17 @@ from sim.errors import TestbedError  # noqa: E402
 EXIT_OK, EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED = 0, 2, 3, 130
 
 
-def positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"{value} must be >= 1")
-    return value
-
-
-def whole(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"{value} must be >= 0")
-    return value
+def whole_number(minimum: int):
+    """An argparse type: a whole number >= `minimum`."""
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"{value} must be >= {minimum}")
+        return value
+    return parse
 
 
 def summary(manifest) -> dict:
@@ -71,12 +64,12 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("spec", help="dataset spec file (.yaml, .yml or .json)")
     parser.add_argument("--out", required=True, help="output folder (shards and manifest.json)")
-    parser.add_argument("--workers", type=positive_int, default=None,
+    parser.add_argument("--workers", type=whole_number(1), default=None,
                         help="worker processes (default: every CPU; with --address: most shards in flight)")
     parser.add_argument("--address", default=None,
                         help="an existing Ray cluster: 'auto', 'host:6379' or 'ray://host:10001' "
                              "(default: a local Ray instance)")
-    parser.add_argument("--retries", type=whole, default=1, help="tries again of a failing session (default 1)")
+    parser.add_argument("--retries", type=whole_number(0), default=1, help="tries again of a failing session (default 1)")
     parser.add_argument("--retry-failed", action="store_true",
                         help="make again the shards of an earlier run that recorded failed sessions")
     parser.add_argument("--force", action="store_true",
