@@ -1,0 +1,1 @@
+"""Scenarios: sessions that combine the simulator and the estimators, and their scores (scenarios.metrics)."""
