@@ -33,6 +33,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from sim.cli_args import whole_number  # noqa: E402
 from sim.errors import ConfigError, DatasetError, TestbedError  # noqa: E402
 
 EXIT_OK, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 2, 130
@@ -47,18 +48,6 @@ class OneLineParser(argparse.ArgumentParser):
         self.exit(EXIT_BAD_INPUT, f"error: {message} (see --help)\n")
 
 
-def _int_at_least(lo: int):
-    def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
-        if value < lo:
-            raise argparse.ArgumentTypeError(f"{value} must be >= {lo}")
-        return value
-    return parse
-
-
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p = OneLineParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--dataset", type=Path, default=None,
@@ -70,12 +59,12 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--out", type=Path, default=None,
                    help="weights file NAME.pt (NAME.json beside it; default estimator/weights/VARIANT.pt, "
                         "--quick: data/quick/VARIANT.pt)")
-    p.add_argument("--steps", type=_int_at_least(1), default=None, help="training steps (default: the config's)")
-    p.add_argument("--seed", type=_int_at_least(0), default=0, help="seed of weights, augmentation and data order")
-    p.add_argument("--threads", type=_int_at_least(1), default=1, help="torch CPU threads (default 1)")
-    p.add_argument("--workers", type=_int_at_least(1), default=None,
+    p.add_argument("--steps", type=whole_number(1), default=None, help="training steps (default: the config's)")
+    p.add_argument("--seed", type=whole_number(0), default=0, help="seed of weights, augmentation and data order")
+    p.add_argument("--threads", type=whole_number(1), default=1, help="torch CPU threads (default 1)")
+    p.add_argument("--workers", type=whole_number(1), default=None,
                    help="Ray workers when the dataset is made (default 2; --quick: 1)")
-    p.add_argument("--val-windows", type=_int_at_least(1), default=None,
+    p.add_argument("--val-windows", type=whole_number(1), default=None,
                    help="windows of the fixed validation subset (default 256; --quick: 32)")
     p.add_argument("--time-limit-s", type=float, default=None,
                    help="stop training after this many seconds (validated and saved as at the end)")
