@@ -170,7 +170,8 @@ def write_report(result: "ScenarioResult", out_dir: str | os.PathLike, video: bo
                  progress: bool = False) -> dict[str, Path]:
     """Write report.json, junit.xml, errors.png and (with `video`) video.mp4 into `out_dir`; the
     paths by kind (REPORT_FILES). All or nothing: every file is made under a temporary name first
-    and they replace the old ones only once all are made."""
+    and they replace the old ones only once all are made, report.json last (if moving one fails,
+    the old report.json stays, with the files it lists). Any OSError: one ConfigError naming it."""
     out = check_out_dir(out_dir)
     targets = {k: out / f for k, f in REPORT_FILES.items() if k != "video" or video}
     report = result.to_dict()

@@ -101,6 +101,7 @@ class ScenarioResult:
         streams = rec.streams
         return {
             "scenario": self.scenario.to_dict(),
+            "scenario_file": None if self.scenario.source is None else str(self.scenario.source),
             "seed": int(self.seed),
             "passed": bool(self.passed),
             "recording": {
@@ -276,7 +277,8 @@ def judge(result: ScenarioResult) -> list[tuple["Criterion", float | None, str]]
 def run_scenario(scenario: "Scenario", estimators: Sequence[str] | None = None, seed: int | None = None,
                  progress: bool = False) -> ScenarioResult:
     """Simulate `scenario`'s session (with `seed` as the session seed, else the scenario's), run
-    `estimators` (default: the scenario's) on its causal stream in order, score and judge."""
+    `estimators` (default: the scenario's) on its causal stream in order (torch on one thread, so
+    the numbers are the same on any machine and in the suite's workers), score and judge."""
     from sim.capture.session import simulate_spec
 
     if isinstance(estimators, str):
@@ -288,7 +290,14 @@ def run_scenario(scenario: "Scenario", estimators: Sequence[str] | None = None, 
         scenario = scenario.with_seed(seed)
     recording = simulate_spec(scenario.session)
     truth = metrics.camera_truth(recording)
-    runs = {name: _run_one(name, recording, truth, progress) for name in names}
+    import torch
+
+    threads = torch.get_num_threads()
+    try:  # one intra-op thread: the numbers do not depend on the machine's cores (as in the suite's workers)
+        torch.set_num_threads(1)
+        runs = {name: _run_one(name, recording, truth, progress) for name in names}
+    finally:
+        torch.set_num_threads(threads)
     result = ScenarioResult(scenario, int(scenario.session.seed), recording, runs, [])
     result.verdicts = judge(result)
     return result

@@ -189,6 +189,18 @@ def test_an_unwritable_out_dir_is_refused_and_nothing_is_written(result, tmp_pat
     assert blocker.read_text() == "x" and list(tmp_path.iterdir()) == [blocker]
 
 
+def test_a_report_that_cannot_be_finished_leaves_the_old_one(result, tmp_path):
+    out = tmp_path / "report"
+    files = write_report(result, out)
+    before = {k: (p.stat().st_ino, p.read_bytes()) for k, p in files.items() if k != "plot"}
+    files["plot"].unlink()
+    files["plot"].mkdir()  # errors.png is now a folder: moving the new plot into place fails
+    with pytest.raises(ConfigError, match="could not write the report"):
+        write_report(result, out)
+    assert {k: (files[k].stat().st_ino, files[k].read_bytes()) for k in before} == before
+    assert sorted(p.name for p in out.iterdir()) == ["errors.png", "junit.xml", "report.json"]
+
+
 def test_same_seed_same_numbers_other_seed_other_numbers(result, scenario):
     again = run_scenario(scenario, list(SCORED))
     for name in SCORED:
