@@ -168,3 +168,41 @@ def test_registry_names_get_describe_and_suggestions(tmp_path):
     with pytest.raises(ConfigError, match="did you mean 'occlusion_walk'"):
         registry.get("occlusion_wlak")
     assert registry.get(str(_write(tmp_path, _base()))).name == "tiny"
+
+
+@pytest.mark.parametrize("name", registry.names())
+def test_every_registered_scenario_conforms(name, request):
+    """It loads, its criteria name metrics, phases and estimators that exist (among its own), and the
+    first SLICE_S of its session simulates into a recording with camera frames and phase labels."""
+    import estimator
+    from sim.capture.session import simulate_spec
+    from sim.sensors.labels import PHASES
+
+    s = registry.get(name)
+    assert s.name == name and s.version == 1 and s.description and s.source.stem == name
+    assert set(s.estimators) <= set(estimator.names()) and "robustcap" in s.estimators
+    assert s.criteria, f"{name} has no criteria"
+    for c in s.criteria:
+        assert c.metric in set(METRICS) | {"recovery_s"} and c.phase in ALL_PHASES
+        assert c.estimator in s.estimators and 0 <= c.pass_max <= c.acceptable_max
+    assert s.to_dict() == Scenario.to_dict(s) and yaml.safe_dump(s.to_dict())
+    if s.requires:
+        request.getfixturevalue("shared_motions")  # skips where ../shared/motions is absent
+        if not s.available():
+            pytest.skip(f"{name}: missing {', '.join(s.missing())}")
+    start = s.session.motion.start_s
+    rec = simulate_spec(s.with_params({"motion.end_s": start + SLICE_S}).session)
+    assert rec.streams["time_s"][-1] == pytest.approx(SLICE_S, abs=0.05)
+    phase = np.asarray(rec.streams["cam_phase"])
+    assert len(phase) >= 1 and len(rec.streams["cam_time_s"]) == len(phase)
+    assert set(np.unique(phase)) <= set(range(len(PHASES)))
+
+
+def test_tags():
+    assert {"ci", "stress", "real"} <= set(registry.tags())
+    for name in registry.names("ci"):  # the CI subset stays short (<= 12 s of motion each)
+        s = registry.get(name)
+        if s.available():
+            motion = s.session.motion.build(s.session.body)
+            assert (motion.num_frames - 1) / motion.fps <= 12.0 + 1e-6, name
+    assert set(registry.names("real")) == {n for n in registry.names() if registry.get(n).requires}

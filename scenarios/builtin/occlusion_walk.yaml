@@ -1,20 +1,21 @@
-# Walking to and fro behind obstacles: out past a low crate that hides the lower body, a U-turn,
-# and back behind a wall that hides the whole body (docs/SCENARIOS.md).
+# Walking to and fro behind obstacles: the person starts behind a low crate that hides the legs,
+# walks out into plain view, turns, and walks back behind a wall that hides the whole body.
+# Camera phases (seed 101): partly_occluded 0-3 s, visible 3-12 s, hidden from about 13.5 s.
 name: occlusion_walk
 version: 1
-description: walks out past a low crate that hides the legs, turns, and walks back behind a wall that hides the whole body
+description: walks out from behind a low crate that hides the legs, turns, and walks back behind a wall that hides the whole body
 tags: [occlusion]
 session:
   version: 1
-  motion: {procedural: "walk 6 s, walk 5 s (turn_rate_dps=75), walk 6 s", seed: 3, fps: 60}
+  motion: {procedural: "walk 6 s, walk 5 s (turn_rate_dps=75), walk 6 s, idle 2 s", seed: 3, fps: 60}
   body: {height_m: 1.75, mass_kg: 72}
   scene:
     name: occlusion_walk
     occluders:
-      - {type: box, center_m: [2.0, -1.0, 0.55], size_m: [3.0, 0.3, 1.1], name: crate}
-      - {type: wall, start_xy: [0.6, 1.3], end_xy: [2.4, 1.3], height_m: 2.5, name: wall}
+      - {type: box, center_m: [2.45, -0.6, 0.4], size_m: [1.7, 0.4, 0.8], name: crate}
+      - {type: wall, start_xy: [0.4, 1.6], end_xy: [3.0, 1.6], height_m: 2.2, name: wall}
     cameras:
-      - {name: front, width: 640, height: 480, fov_deg: 70, position_m: [2.0, -5.0, 1.3], look_at_m: [2.0, 1.0, 0.9], fps: 30, latency_s: 0.03}
+      - {name: corner, width: 640, height: 480, fov_deg: 70, position_m: [7.0, -2.5, 1.3], look_at_m: [2.0, 1.0, 0.9], fps: 30, latency_s: 0.03}
   imu: xsens
   detector: mediapipe
   straps: random
@@ -24,4 +25,4 @@ criteria:
   - {metric: mpjpe_mm, phase: visible, pass: 100, acceptable: 160}
   - {metric: mpjpe_mm, phase: partly_occluded, pass: 120, acceptable: 200}
   - {metric: mpjpe_mm, phase: hidden, pass: 150, acceptable: 250}
-  - {metric: te_cm, phase: overall, pass: 30, acceptable: 50}
+  - {metric: te_cm, phase: hidden, pass: 30, acceptable: 50}

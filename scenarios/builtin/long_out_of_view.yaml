@@ -1,0 +1,24 @@
+# A minute unseen: the person walks out of the view, turns, waits and walks about out of sight,
+# and comes back in about a minute later (drift of the IMU-only state while unseen).
+name: long_out_of_view
+version: 1
+description: walks out of the view, stays out of sight for about a minute, and comes back
+tags: [stress, reentry, long]
+session:
+  version: 1
+  motion: {procedural: "walk 6 s, walk 4 s, walk 5 s (turn_rate_dps=75), idle 46 s, walk 4 s, walk 8 s", seed: 13, fps: 60}
+  body: {height_m: 1.76, mass_kg: 75}
+  scene:
+    name: hall
+    cameras:
+      - {name: hall_cam, width: 640, height: 480, fov_deg: 55, position_m: [1.0, -5.0, 1.4], look_at_m: [1.0, 1.0, 0.9], fps: 30, latency_s: 0.03}
+  imu: xsens
+  detector: mediapipe
+  straps: random
+  seed: 606
+estimators: [robustcap, imu_only, vision_only, no_feedback_t3]
+criteria:
+  - {metric: mpjpe_mm, phase: visible, pass: 100, acceptable: 160}
+  - {metric: mpjpe_mm, phase: out_of_view, pass: 150, acceptable: 250}
+  - {metric: te_cm, phase: reentry, pass: 60, acceptable: 100}
+  - {metric: recovery_s, phase: overall, pass: 1.5, acceptable: 3.0}

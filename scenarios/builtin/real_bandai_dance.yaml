@@ -1,0 +1,19 @@
+# A real motion-capture clip: Bandai Namco Research Motion Dataset 1, the first 20 s of the short
+# dance, from ../shared/motions (CC BY-NC 4.0: evaluation only; cite Kobayashi et al. 2023).
+# Skipped where that folder is absent.
+name: real_bandai_dance
+version: 1
+description: a real Bandai Namco mocap clip (20 s of dance) seen side-on
+tags: [real, motion]
+requires: [../shared/motions/bandai/dataset-1_dance-short_normal_001.bvh]
+session:
+  version: 1
+  motion: {file: ../../../shared/motions/bandai/dataset-1_dance-short_normal_001.bvh, rig: bandai, fps: 60, end_s: 20.0}
+  imu: xsens
+  detector: mediapipe
+  straps: random
+  seed: 1313
+estimators: [robustcap, imu_only, vision_only]
+criteria:
+  - {metric: mpjpe_mm, phase: overall, pass: 120, acceptable: 200}
+  - {metric: te_cm, phase: overall, pass: 30, acceptable: 50}

@@ -1,0 +1,19 @@
+# A real motion-capture clip: Bandai Namco Research Motion Dataset 1, a 16 s hesitant
+# ("not-confident") walk, from ../shared/motions (CC BY-NC 4.0: evaluation only, never training
+# shipped weights; cite Kobayashi et al. 2023). Skipped where that folder is absent.
+name: real_bandai_walk
+version: 1
+description: a real Bandai Namco mocap clip (a 16 s hesitant walk) seen side-on
+tags: [real]
+requires: [../shared/motions/bandai/dataset-1_walk_not-confident_001.bvh]
+session:
+  version: 1
+  motion: {file: ../../../shared/motions/bandai/dataset-1_walk_not-confident_001.bvh, rig: bandai, fps: 60}
+  imu: xsens
+  detector: mediapipe
+  straps: random
+  seed: 1212
+estimators: [robustcap, imu_only, vision_only]
+criteria:
+  - {metric: mpjpe_mm, phase: overall, pass: 100, acceptable: 160}
+  - {metric: te_cm, phase: overall, pass: 30, acceptable: 50}
