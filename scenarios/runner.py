@@ -64,6 +64,7 @@ class ScenarioResult:
     recording: "Recording"
     runs: dict[str, EstimatorRun]
     verdicts: list[tuple["Criterion", float | None, str]]
+    simulate_s: float = 0.0  # wall time of the simulation (each run's own is in its `seconds`)
 
     @property
     def passed(self) -> bool:
@@ -109,6 +110,7 @@ class ScenarioResult:
                 "duration_s": float(rec["time_s"][-1] - rec["time_s"][0]) if rec.num_frames else 0.0,
                 "camera_frames": int(len(streams["cam_time_s"])) if "cam_time_s" in streams else 0,
                 "phase_frames": {p: int(m.sum()) for p, m in masks.items() if m.any()},
+                "simulate_s": round(self.simulate_s, 3),
             },
             "estimators": {name: run.to_dict() for name, run in self.runs.items()},
             "verdicts": [verdict_dict(c, value, v) for c, value, v in self.verdicts],
@@ -288,7 +290,9 @@ def run_scenario(scenario: "Scenario", estimators: Sequence[str] | None = None, 
         raise ConfigError(f"run_scenario: estimators {names}: a name is given twice")
     if seed is not None:
         scenario = scenario.with_seed(seed)
+    t0 = time.perf_counter()
     recording = simulate_spec(scenario.session)
+    simulate_s = time.perf_counter() - t0
     truth = metrics.camera_truth(recording)
     import torch
 
@@ -298,7 +302,7 @@ def run_scenario(scenario: "Scenario", estimators: Sequence[str] | None = None, 
         runs = {name: _run_one(name, recording, truth, progress) for name in names}
     finally:
         torch.set_num_threads(threads)
-    result = ScenarioResult(scenario, int(scenario.session.seed), recording, runs, [])
+    result = ScenarioResult(scenario, int(scenario.session.seed), recording, runs, [], simulate_s)
     result.verdicts = judge(result)
     return result
 

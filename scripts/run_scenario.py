@@ -22,6 +22,7 @@ import argparse
 import difflib
 import os
 import sys
+import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -72,6 +73,7 @@ def check_estimators(names: list[str]) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    start = time.perf_counter()
     args = parse_args(argv)
     os.environ.setdefault("MUJOCO_GL", "egl")
     try:
@@ -97,7 +99,9 @@ def main(argv: list[str] | None = None) -> int:
             print(f"simulating '{scenario.name}' (seed {scenario.session.seed}) ...", file=sys.stderr, flush=True)
         result = run_scenario(scenario, args.estimator, progress=not args.quiet)
         print(format_table(result), flush=True)
+        t0 = time.perf_counter()
         files = write_report(result, out, video=args.video, progress=not args.quiet)
+        report_s = time.perf_counter() - t0
     except TestbedError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -105,6 +109,9 @@ def main(argv: list[str] | None = None) -> int:
         print("interrupted: no report written", file=sys.stderr)
         return EXIT_INTERRUPTED
     print("report: " + ", ".join(str(p) for p in files.values()))
+    runs = ", ".join(f"{n} {r.seconds:.1f} s" for n, r in result.runs.items())
+    print(f"wall time: simulation {result.simulate_s:.1f} s; {runs}; report {report_s:.1f} s; "
+          f"total {time.perf_counter() - start:.1f} s", file=sys.stderr)
     return EXIT_PASSED if result.passed else EXIT_FAILED
 
 
