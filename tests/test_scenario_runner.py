@@ -10,8 +10,6 @@ from __future__ import annotations
 import dataclasses
 import importlib.util
 import json
-import math
-import os
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
