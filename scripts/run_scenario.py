@@ -13,8 +13,9 @@ simulated. A real_* scenario whose clips (its `requires`) are missing is not run
 Exit status: 0 every required criterion passed (acceptable counts as passing); 1 one failed (or a
 run of an estimator a required criterion names failed); 2 bad input (one line on stderr: unknown
 scenario or estimator names with the closest ones, bad files, an unwritable --out, missing clips);
-130 interrupted (nothing half-written). See docs/SCENARIOS.md, "Running a scenario".
-"""
+3 crashed (a bug: the traceback is printed); 130 interrupted (nothing half-written). An estimator
+that raises is not a crash: it is a failed run of that estimator, in the table and the report.
+See docs/SCENARIOS.md, "Running a scenario"."""
 
 from __future__ import annotations
 
@@ -23,6 +24,7 @@ import difflib
 import os
 import sys
 import time
+import traceback
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -31,7 +33,7 @@ sys.path.insert(0, str(ROOT))
 from sim.cli_args import whole_number  # noqa: E402
 from sim.errors import ConfigError, TestbedError  # noqa: E402
 
-EXIT_PASSED, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+EXIT_PASSED, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_CRASHED, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
 DEFAULT_OUT = Path("out/scenarios")
 
 
@@ -106,8 +108,12 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
-        print("interrupted: no report written", file=sys.stderr)
+        print("interrupted: no report written (an earlier one in the folder is as it was)", file=sys.stderr)
         return EXIT_INTERRUPTED
+    except Exception:  # a bug, not a verdict: exit 3 so CI does not read it as a failed criterion
+        traceback.print_exc()
+        print("error: the run crashed (traceback above); no report written", file=sys.stderr)
+        return EXIT_CRASHED
     print("report: " + ", ".join(str(p) for p in files.values()))
     runs = ", ".join(f"{n} {r.seconds:.1f} s" for n, r in result.runs.items())
     print(f"wall time: simulation {result.simulate_s:.1f} s; {runs}; report {report_s:.1f} s; "
