@@ -227,7 +227,7 @@ def _file(tmp_path, name, **changes) -> Path:
     return path
 
 
-def test_cli_exit_status_follows_the_required_criteria(cli, env, tmp_path, capsys):
+def test_cli_exit_status_follows_the_required_criteria(cli, tmp_path, capsys):
     lenient = [{"metric": "mpjpe_mm", "phase": "overall", "pass": 1000, "acceptable": 2000, "estimator": "imu_segments"}]
     strict = [{"metric": "mpjpe_mm", "phase": "overall", "pass": 0, "acceptable": 0, "estimator": "imu_segments"}]
     good = _file(tmp_path, "lenient_walk", criteria=lenient)
@@ -241,7 +241,7 @@ def test_cli_exit_status_follows_the_required_criteria(cli, env, tmp_path, capsy
     assert ET.parse(tmp_path / "bad" / "junit.xml").getroot().find("testsuite").get("failures") == "1"
 
 
-def test_cli_bad_input_is_one_line_and_exit_2(cli, env, tmp_path, capsys):
+def test_cli_bad_input_is_one_line_and_exit_2(cli, tmp_path, capsys):
     blocker = tmp_path / "a_file"
     blocker.write_text("x")
     good = _file(tmp_path, "plain_walk")
