@@ -40,8 +40,9 @@ REENTRY_COLOUR = "#444444"
 
 def check_output_path(path: str | os.PathLike, suffix: str, what: str) -> Path:
     """`path` as a Path if a `what` file (of type `suffix`) can be written there: the suffix is
-    right, the path is not a folder and its folder exists or can be made. One ConfigError naming
-    the path and the problem otherwise, before any work is done."""
+    right, the path is not a folder, and its nearest existing ancestor is a writable folder (the
+    missing folders are made when the file is written). One ConfigError naming the path and the
+    problem otherwise, before any work is done and without touching the file system."""
     if not isinstance(path, (str, os.PathLike)):
         raise ConfigError(f"{what}: path={path!r} must be a file path (str or Path)")
     path = Path(path)
@@ -49,12 +50,13 @@ def check_output_path(path: str | os.PathLike, suffix: str, what: str) -> Path:
         raise ConfigError(f"{path}: the {what} is written as {suffix}, not '{path.suffix or '(no suffix)'}'")
     if path.is_dir():
         raise ConfigError(f"{path}: is a folder; give a file path for the {what}")
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot make the folder for the {what} ({exc.strerror or exc})") from None
-    if not os.access(path.parent, os.W_OK):
-        raise ConfigError(f"{path}: the folder {path.parent} is not writable")
+    ancestor = path.absolute().parent
+    while not ancestor.exists() and ancestor != ancestor.parent:
+        ancestor = ancestor.parent
+    if not ancestor.is_dir():
+        raise ConfigError(f"{path}: cannot make the folder for the {what}: {ancestor} is a file")
+    if not os.access(ancestor, os.W_OK | os.X_OK):
+        raise ConfigError(f"{path}: cannot write the {what}: the folder {ancestor} is not writable")
     return path
 
 

@@ -44,7 +44,8 @@ FOURCC = "mp4v"  # what this OpenCV (opencv-python-headless, no H.264 encoder) w
 BONES = np.array([(PARENTS[j], j) for j in range(1, len(PARENTS))])  # (23, 2) parent, child
 TRUTH_BGR = (255, 255, 255)
 # Estimator skeletons, in the order of the `estimates` dict (never red/green: those are confidences).
-ESTIMATE_BGR = ((255, 160, 0), (255, 0, 255), (0, 200, 255), (255, 255, 0), (160, 80, 255), (0, 120, 255))
+ESTIMATE_BGR = ((255, 160, 0), (255, 0, 255), (0, 200, 255), (255, 255, 0), (0, 120, 255), (203, 150, 255),
+                (160, 160, 0), (255, 70, 60), (40, 90, 160), (150, 110, 230))
 SIDE_BACKGROUND_BGR = (32, 32, 32)
 SIDE_MARGIN_M = 0.6  # the side view shows the truth's extent over the whole recording plus this ...
 SIDE_REACH_M = 3.0  # ... and most of each estimate's, up to this far beyond the truth's
@@ -132,7 +133,8 @@ class CameraView:
         """(H, W, 3) uint8 RGB of exposure i as the camera saw it (through its lens)."""
         if self._renderer is None:
             raise ConfigError("CameraView: render() after close()")
-        self.sm.pose_scheduled(self._data, np.asarray(self._qpos[self.steps[i]], float), self._mocap[i], self._lights[i])
+        qpos = np.asarray(self._qpos[self.steps[i]], float)
+        self.sm.pose_scheduled(self._data, qpos, self._mocap[i], self._lights[i])
         return self._renderer.rgb(self._data)
 
     def close(self) -> None:
@@ -157,7 +159,8 @@ def _check_estimates(recording, estimates, path: Path) -> dict[str, EstimateSequ
                               "estimator.run.EstimateSequence")
         if len(est.time_s) != len(t) or not np.allclose(est.time_s, t, atol=1e-6):
             raise ConfigError(f"{path}: estimates['{name}'] has {len(est.time_s)} steps whose times do not match the "
-                              f"recording's {len(t)} IMU frames (run it with estimator.run_estimator on that recording)")
+                              f"recording's {len(t)} IMU frames (run it with estimator.run_estimator on that "
+                              "recording)")
         if np.shape(est.joint_pos_cam_m) != (len(t), len(PARENTS), 3):
             raise ConfigError(f"{path}: estimates['{name}'].joint_pos_cam_m has shape {np.shape(est.joint_pos_cam_m)}, "
                               f"expected {(len(t), len(PARENTS), 3)}")

@@ -120,8 +120,8 @@ def test_bad_paths_and_inputs_are_refused_before_anything_is_written(session, tm
         plot_errors(truth.time_s, phase[:-1], {"e": fe}, tmp_path / "e.png")
     with pytest.raises(ConfigError, match=r"video\.avi: the video is written as \.mp4"):
         write_video(rec, {"e": est}, tmp_path / "video.avi")
-    with pytest.raises(ConfigError, match="a_file/video.mp4: cannot make the folder"):
-        write_video(rec, {"e": est}, blocker / "video.mp4")
+    with pytest.raises(ConfigError, match="a_file/sub/video.mp4: cannot make the folder for the video: .*a_file is a"):
+        write_video(rec, {"e": est}, blocker / "sub" / "video.mp4")
     short = est.__class__(**{**est.__dict__, "time_s": est.time_s[:-1]})
     with pytest.raises(ConfigError, match=r"estimates\['short'\] has 120 steps"):
         write_video(rec, {"short": short}, tmp_path / "video.mp4")
