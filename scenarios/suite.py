@@ -34,9 +34,9 @@ from sim.errors import ConfigError
 
 BASELINES_DIR = Path(__file__).resolve().parent / "baselines"
 BASELINE_VERSION = 1
-WEIGHTS_DIR = Path(__file__).resolve().parents[1] / "estimator" / "weights"
 RECOVERY = "recovery_s"  # re-entry recovery time, compared like a metric in seconds
 FRAMES = "frames"  # IMU frames per phase: the simulation itself, compared like a metric
+MAX_LISTED = 40  # drifts listed per scenario in the report (all of them in to_dict)
 _PACKAGES = ("numpy", "scipy", "mujoco", "torch", "mocap-testbed")
 
 
@@ -100,10 +100,17 @@ def spec_digest(scenario) -> str:
     return hashlib.sha256(text.encode()).hexdigest()
 
 
-def weights_digests(folder: Path = WEIGHTS_DIR) -> dict[str, str]:
-    """sha256 (first 16 hex digits) of each trained weights file: when scores move, was it the weights?"""
+def weights_digests() -> dict[str, str]:
+    """sha256 (first 16 hex digits) of each trained weights file the estimators would load
+    (estimator.robustcap.online.weights_path: $ROBUSTCAP_WEIGHTS_DIR or estimator/weights/):
+    when scores move, was it the weights?"""
+    from estimator.robustcap.online import WEIGHT_FILES, weights_path
+
     out = {}
-    for path in sorted(Path(folder).glob("*.pt")):
+    for variant in sorted(WEIGHT_FILES):
+        path = weights_path(variant)
+        if not path.is_file():
+            continue
         h = hashlib.sha256()
         with open(path, "rb") as f:
             for block in iter(lambda: f.read(1 << 20), b""):
@@ -439,8 +446,12 @@ class SuiteResult:
         moved = [d for o in self.outcomes for d in o.drifts]
         if moved:
             lines.append("")
-            lines.append("changed since the baseline:" if self.updated else "moved outside the bands:")
-            lines.extend(f"  {d.describe()}" for d in moved)
+            exact = self.updated or any(d.kind == "changed" for d in moved)
+            lines.append("changed since the baseline:" if exact else "moved outside the bands:")
+            for o in self.outcomes:
+                lines.extend(f"  {d.describe()}" for d in o.drifts[:MAX_LISTED])
+                if len(o.drifts) > MAX_LISTED:
+                    lines.append(f"  {o.name}: ... and {len(o.drifts) - MAX_LISTED} more (--json FILE lists them all)")
         bad = [o for o in self.outcomes if o.status not in ("ok", "skipped", "updated")]
         lines.append("")
         lines.append(f"{len(self.outcomes)} scenarios, {sum(o.status == 'skipped' for o in self.outcomes)} skipped, "
@@ -493,6 +504,10 @@ def run_suite(tag: str | None = "ci", names: Sequence[str] | None = None, worker
         else:
             todo.append(sc)
     baselines = {sc.name: load_baseline(baseline_path(sc.name, baselines_dir)) for sc in todo}
+    if update_baselines:  # a folder that cannot be written is said now, not after the runs
+        from scenarios.report import check_out_dir
+
+        check_out_dir(baselines_dir)
     n_workers = cores() if workers is None else workers
     results = parallel_map(run_task, [(sc, int(sc.session.seed), None) for sc in todo], workers, address,
                            progress, desc="suite")

@@ -191,6 +191,27 @@ def point_scenario(scenario, point: dict):
         raise ConfigError(f"--param {text}: {exc}") from None
 
 
+def apply_settings(scenario, settings: Sequence[str]):
+    """The scenario with fixed `--set KEY=VALUE` settings (dotted keys or aliases, one value each,
+    read as YAML: `motion.end_s=8`, `faults.0={kind: camera_off, start_s: 2, duration_s: 3}`),
+    applied before the grid; ConfigError naming the setting."""
+    point: dict = {}
+    for text in settings:
+        if not isinstance(text, str) or "=" not in text or not text.partition("=")[0].strip():
+            raise ConfigError(f"--set {text!r}: write KEY=VALUE (e.g. motion.end_s=8)")
+        key, _, value = text.partition("=")
+        key = key.strip()
+        if key in point:
+            raise ConfigError(f"--set {key}: given twice")
+        point[key] = parse_value(value.strip())
+    if not point:
+        return scenario
+    try:
+        return point_scenario(scenario, point)
+    except ConfigError as exc:
+        raise ConfigError(str(exc).replace("--param ", "--set ", 1)) from None
+
+
 def grid_points(grid: dict[str, list]) -> list[dict]:
     keys = list(grid)
     return [dict(zip(keys, combo)) for combo in itertools.product(*(grid[k] for k in keys))]
@@ -212,6 +233,8 @@ class SweepResult:
     wall_s: float
     workers: int
     units: dict[str, str] = dataclasses.field(default_factory=dict)  # key -> unit (aliases)
+    settings: list[str] = dataclasses.field(default_factory=list)  # the fixed --set texts, applied first
+    paths: dict[str, Path] = dataclasses.field(default_factory=dict)  # what `write` wrote (run_sweep's out_dir)
 
     @property
     def keys(self) -> list[str]:
@@ -316,18 +339,17 @@ class SweepResult:
         return [p for p in ["overall"] + [c for c in crit if c != "overall"] if p in present]
 
     def to_dict(self) -> dict:
-        return {"scenario": self.scenario, "grid": self.grid, "units": self.units, "seeds": self.seeds,
+        return {"scenario": self.scenario, "settings": self.settings, "grid": self.grid, "units": self.units,
+                "seeds": self.seeds,
                 "estimators": self.estimators, "wall_s": self.wall_s, "workers": self.workers, "rows": self.rows}
 
     def write(self, out_dir: str | Path, metrics: Sequence[str] = PLOTTED,
               phases: Sequence[str] | None = None) -> dict[str, Path]:
         """sweep.json, sweep.csv and one PNG per metric (panels: phases) into `out_dir`, each
         written atomically; the folder is made if missing."""
-        out_dir = Path(out_dir)
-        try:
-            out_dir.mkdir(parents=True, exist_ok=True)
-        except OSError as exc:
-            raise ConfigError(f"--out '{out_dir}': cannot make the folder ({exc})") from None
+        from scenarios.report import check_out_dir
+
+        out_dir = check_out_dir(out_dir)
         paths = {"json": write_text_atomic(out_dir / "sweep.json",
                                            json.dumps(_jsonable(self.to_dict()), indent=1, allow_nan=False) + "\n"),
                  "csv": write_text_atomic(out_dir / "sweep.csv", self.csv())}
@@ -422,13 +444,17 @@ def _jsonable(obj):
 # ---------------------------------------------------------------------------------- running
 
 def run_sweep(scenario, grid: dict[str, list], seeds: int = 1, estimators: Sequence[str] | None = None,
-              workers: int | None = None, *, address: str | None = None, progress: bool = False) -> SweepResult:
+              workers: int | None = None, *, settings: Sequence[str] = (), address: str | None = None,
+              out_dir: str | Path | None = None, progress: bool = False) -> SweepResult:
     """Run `scenario` at every point of `grid` ({key: [values]}, one or two keys) with `seeds`
-    seeds each (the pinned seed + 0..seeds-1), as Ray tasks when more than one core is there.
-    Every key, value and estimator is checked before anything runs (ConfigError naming the --param)."""
+    seeds each (the pinned seed + 0..seeds-1), as Ray tasks when more than one core is there;
+    `settings`: fixed "KEY=VALUE" texts applied first (`apply_settings`). Every key, value and
+    estimator is checked before anything runs (ConfigError naming the --param or --set), and so is
+    `out_dir` (a folder this process can write): the result is written there (`SweepResult.write`)."""
     import estimator as estimator_registry
 
     check_grid_shape(grid)
+    scenario = apply_settings(scenario, settings)
     if isinstance(seeds, bool) or not isinstance(seeds, int) or seeds < 1:
         raise ConfigError(f"--seeds {seeds!r}: give a whole number >= 1")
     names = list(scenario.estimators if not estimators else estimators)
@@ -444,6 +470,10 @@ def run_sweep(scenario, grid: dict[str, list], seeds: int = 1, estimators: Seque
     base = int(scenario.session.seed)
     seed_list = [base + i for i in range(seeds)]
     items = [(sc, s, tuple(names)) for sc in scenarios for s in seed_list]
+    if out_dir is not None:
+        from scenarios.report import check_out_dir
+
+        check_out_dir(out_dir)
     t0 = time.perf_counter()
     from scenarios.suite import cores
 
@@ -453,5 +483,8 @@ def run_sweep(scenario, grid: dict[str, list], seeds: int = 1, estimators: Seque
         rows.append({"params": point, "seed": seed, "summary": res["summary"], "error": res["error"],
                      "seconds": res["seconds"]})
     units = {k: ALIASES[k].unit for k in grid if k in ALIASES}
-    return SweepResult(scenario.name, {k: list(v) for k, v in grid.items()}, seed_list, names, rows,
-                       time.perf_counter() - t0, cores() if workers is None else workers, units)
+    result = SweepResult(scenario.name, {k: list(v) for k, v in grid.items()}, seed_list, names, rows,
+                         time.perf_counter() - t0, cores() if workers is None else workers, units, list(settings))
+    if out_dir is not None:
+        result.paths = result.write(out_dir)
+    return result

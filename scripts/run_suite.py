@@ -41,13 +41,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--address", default=None,
                         help="an existing Ray cluster: 'auto', 'host:6379' or 'ray://host:10001' "
                              "(default: a local Ray instance)")
+    parser.add_argument("--exact", action="store_true",
+                        help="compare with zero bands: list every change (measures run-to-run variation)")
     parser.add_argument("--baselines", default=None, help="the baselines folder (default: scenarios/baselines)")
     parser.add_argument("--json", default=None, help="also write the outcome as JSON to this file")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
     os.environ.setdefault("MUJOCO_GL", "egl")
     try:
-        from scenarios.suite import BASELINES_DIR, run_suite
+        from scenarios.suite import BASELINES_DIR, EXACT, run_suite
         from sim.atomic import write_text_atomic
 
         names = None
@@ -59,7 +61,8 @@ def main(argv: list[str] | None = None) -> int:
             raise TestbedError("--address: give a Ray address ('auto', 'host:6379', 'ray://host:10001')")
         result = run_suite(tag=args.tag, names=names, workers=args.workers,
                            baselines_dir=Path(args.baselines) if args.baselines else BASELINES_DIR,
-                           update_baselines=args.update_baselines, address=args.address, progress=not args.quiet)
+                           update_baselines=args.update_baselines, address=args.address,
+                           bands=EXACT if args.exact else None, progress=not args.quiet)
         print(result.report())
         if args.json:
             write_text_atomic(args.json, json.dumps(result.to_dict(), indent=1, allow_nan=False) + "\n")

@@ -41,6 +41,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("scenario", nargs="?", help="a built-in scenario name or a scenario file")
     parser.add_argument("--param", action="append", default=[], metavar="KEY=V1,V2,...",
                         help="a parameter and its values (once or twice)")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help="a fixed setting applied before the grid (repeat), e.g. motion.end_s=8")
     parser.add_argument("--seeds", type=whole_number(1), default=1,
                         help="seeds per grid point: the scenario's seed + 0, 1, ... (default 1)")
     parser.add_argument("--estimator", action="append", default=None,
@@ -68,14 +70,11 @@ def main(argv: list[str] | None = None) -> int:
         if not scenario.available():
             raise TestbedError(f"scenario '{scenario.name}': its clips are absent ({', '.join(scenario.missing())})")
         out = Path(args.out) if args.out else Path("out") / "sweeps" / scenario.name
-        if out.exists() and not out.is_dir():
-            raise TestbedError(f"--out '{out}': exists and is not a folder")
         result = run_sweep(scenario, grid, seeds=args.seeds, estimators=args.estimator, workers=args.workers,
-                           address=args.address, progress=not args.quiet)
-        paths = result.write(out)
+                           settings=args.set, address=args.address, out_dir=out, progress=not args.quiet)
         print(result.table())
         print(f"\n{len(result.rows)} runs in {result.wall_s:.1f} s on {result.workers} worker(s); wrote "
-              + ", ".join(str(p) for p in paths.values()))
+              + ", ".join(str(p) for p in result.paths.values()))
     except TestbedError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT

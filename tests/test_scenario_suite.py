@@ -150,6 +150,9 @@ def test_bad_params_get_one_clear_error_before_anything_runs(tiny, tmp_path, cap
         sweep.run_sweep(scenario, {"occlusion_s": [1, 2]}, workers=1)
     with pytest.raises(ConfigError, match="--estimator nope"):
         sweep.run_sweep(scenario, {"unseen_s": [1]}, estimators=["nope"], workers=1)
+    with pytest.raises(ConfigError, match="--set motion.nope=1: .*no key 'nope' in motion"):
+        sweep.apply_settings(scenario, ["motion.nope=1"])
+    assert sweep.apply_settings(scenario, ["motion.end_s=1.8"]).session.motion.end_s == 1.8
     out = tmp_path / "never"
     code = _script("run_sweep").main([str(tiny), "--param", "faults.3.duration_s=1,2", "--out", str(out)])
     assert code == 2 and not out.exists()
