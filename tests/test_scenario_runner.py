@@ -147,6 +147,25 @@ def test_verdicts_follow_the_measured_values(result, scenario):
     assert moved.passed  # acceptable does not fail, the fail is optional, the broken runs are not named
 
 
+def test_recovery_criterion_takes_the_longest_re_entry_and_never_fails(result, scenario):
+    """recovery_s: the longest recovery time of the session's re-entries; one never recovered from
+    is infinite (fails, shown as "never", null in the JSON); without a re-entry it is n/a."""
+    crit = Criterion("recovery_s", "overall", 1.0, 2.0, "robustcap")
+    base = result.runs["robustcap"]
+    assert base.scores.reentry_s == [] and result.metric("robustcap", "recovery_s", "overall") is None
+    out = []
+    for recovery in ([0.4, 1.5], [0.4, None]):
+        scores = dataclasses.replace(base.scores, reentry_s=[1.0, 2.0], recovery_s=recovery)
+        runs = {**result.runs, "robustcap": dataclasses.replace(base, scores=scores)}
+        moved = dataclasses.replace(result, scenario=dataclasses.replace(scenario, criteria=(crit,)), runs=runs)
+        moved.verdicts = judge(moved)
+        out.append((moved.verdicts[0][1:], moved.to_dict()["verdicts"][0]))
+        assert "never" in format_table(moved) if None in recovery else "1.50" in format_table(moved)
+    assert out[0][0] == (1.5, "acceptable") and out[0][1]["value"] == 1.5
+    assert out[1][0] == (float("inf"), "fail") and out[1][1]["value"] is None and out[1][1]["measured"] == "never"
+    json.dumps([o[1] for o in out], allow_nan=False)
+
+
 def test_report_files_parse(result, scenario, tmp_path):
     files = write_report(result, tmp_path / "report")
     assert set(files) == {"report", "junit", "plot"} and all(p.is_file() for p in files.values())
