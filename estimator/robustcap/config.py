@@ -33,13 +33,13 @@ class RobustCapConfig:
     """Hidden sizes per network (each an RNN: Linear in, `layers`-layer LSTM, Linear out), the init
     networks' width, dropout, and the training settings. Units in the names."""
 
-    p1_hidden: int = 256
-    p2_hidden: int = 256
-    p3_hidden: int = 256
-    t1_hidden: int = 128
-    t2_hidden: int = 128
-    t3_hidden: int = 192
-    init_hidden: int = 128          # width of the MLP mapping a pose to an LSTM's (h, c)
+    p1_hidden: int = 128
+    p2_hidden: int = 160
+    p3_hidden: int = 128
+    t1_hidden: int = 64
+    t2_hidden: int = 64
+    t3_hidden: int = 128
+    init_hidden: int = 96           # width of the MLP mapping a pose to an LSTM's (h, c)
     layers: int = 2
     dropout: float = 0.2            # on each RNN's input (the authors use 0.4 at 512-1280 units)
     # features
@@ -48,8 +48,8 @@ class RobustCapConfig:
     # training
     window_frames: int = 120
     batch_size: int = 32
-    train_steps: int = 1500         # 5.8 M frames: 0.7-1.3 h on one core at 1,200-2,400 frames/s (shared VM)
-    val_every: int = 150
+    train_steps: int = 3000         # 11.5 M frames: about 40 min per variant, two variants at once on 2 cores
+    val_every: int = 200
     learning_rate: float = 1e-3
     weight_decay: float = 0.0
     grad_clip: float = 1.0
