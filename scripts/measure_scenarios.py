@@ -48,6 +48,21 @@ def criterion_value(scores, metric: str, phase: str) -> float | None:
     return scores.values.get(metric, {}).get(phase)
 
 
+def weights_note() -> str:
+    """Which trained weights the figures come from (they are rewritten while training runs)."""
+    import json
+
+    from estimator.robustcap.online import weights_path
+
+    path = weights_path("robustcap").with_suffix(".json")
+    if not path.exists():
+        return f"robustcap weights: none ({path} absent)"
+    meta = json.loads(path.read_text())
+    w = meta.get("weights", {})
+    return (f"robustcap weights {path.parent}: steps {meta.get('steps_done')}/{meta.get('steps_planned')}, "
+            f"complete {meta.get('complete')}, sha256 {str(w.get('sha256', '?'))[:12]}")
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("names", nargs="*", help="scenarios (default: every built-in one that is available)")
@@ -56,6 +71,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--phases-only", action="store_true", help="only simulate and print the phase timelines")
     ap.add_argument("--seed", type=int, default=None, help="another session seed than the scenario's")
     args = ap.parse_args(argv)
+    if not args.phases_only:
+        print(weights_note())
     try:
         names = args.names or registry.names()
         for name in names:
