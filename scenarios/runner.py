@@ -31,6 +31,7 @@ if TYPE_CHECKING:  # engineer A's types; imported where used so this module load
 
 RECOVERY_METRIC = "recovery_s"  # a criterion on the re-entry recovery time (the worst re-entry)
 VERDICTS = ("pass", "acceptable", "fail", "n/a")
+QUAT_NORM_TOLERANCE = 1e-3  # |q| - 1 beyond this is malformed output (float32 rounding is ~1e-7)
 
 
 @dataclass
@@ -189,7 +190,8 @@ def _watched(est, bar):
 
 def check_sequence(seq, time_s: np.ndarray) -> str | None:
     """What is wrong with an EstimateSequence on a recording's IMU clock `time_s` (None: nothing):
-    the step count, the shapes, non-finite values (the first step named), steps off the clock."""
+    the step count, the shapes, non-finite values, quaternions that are not unit (the first bad
+    step named), steps off the clock."""
     T = len(time_s)
     if len(seq.time_s) != T:
         return f"{len(seq.time_s)} estimates for {T} IMU frames"
@@ -202,6 +204,13 @@ def check_sequence(seq, time_s: np.ndarray) -> str | None:
         if bad.any():
             k = int(np.argmax(bad))
             return f"non-finite {key} at step {k} (t={time_s[k]:.3f} s; {int(bad.sum())} steps in all)"
+    for key in ("local_quat", "root_quat_cam"):  # unit quaternions (w, x, y, z), as the interface says
+        norm = np.linalg.norm(np.asarray(getattr(seq, key), float), axis=-1).reshape(T, -1)
+        bad = (np.abs(norm - 1.0) > QUAT_NORM_TOLERANCE).any(axis=1)
+        if bad.any():
+            k = int(np.argmax(bad))
+            worst = float(norm[k][np.argmax(np.abs(norm[k] - 1.0))])
+            return f"{key} at step {k} (t={time_s[k]:.3f} s) is not a unit quaternion (norm {worst:.4g})"
     off = np.abs(np.asarray(seq.time_s, float) - time_s) > 1e-6
     if off.any():
         k = int(np.argmax(off))

@@ -121,6 +121,17 @@ def test_good_runs_are_scored_and_broken_ones_are_failed_runs(result):
     assert "FAILED RUN" in table and "imu_segments" in table and "hidden" in table
 
 
+def test_check_sequence_names_the_first_bad_step(result):
+    seq, time_s = result.runs["imu_segments"].estimate, result.recording["time_s"]
+    q = seq.local_quat.copy()
+    q[40, 3] *= 2.0
+    assert "local_quat at step 40 " in check_sequence(dataclasses.replace(seq, local_quat=q), time_s)
+    t = seq.time_s.copy()
+    t[7:] += 0.01
+    assert "at step 7 " in check_sequence(dataclasses.replace(seq, time_s=t), time_s)
+    assert "estimates for" in check_sequence(seq, time_s[:-1])
+
+
 def test_verdicts_follow_the_measured_values(result, scenario):
     verdicts = {c.label: (c, v, x) for c, v, x in result.verdicts}
     assert len(verdicts) == len(scenario.criteria)
