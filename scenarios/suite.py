@@ -51,17 +51,21 @@ class Band:
         return max(self.abs_floor, self.rel * abs(baseline))
 
 
-# Bands by metric unit (docs/SWEEPS.md, "Tolerance bands"): the relative part and the absolute floor
-# are about twice the largest change measured between runs with other SIMD kernels (numpy, torch,
-# OpenBLAS forced to older instruction sets, as on another machine); the floors keep values near 0
-# from failing on noise.
+# Bands by metric unit (docs/SWEEPS.md, "Tolerance bands"). The same machine and seed give the same
+# numbers bit for bit; these bands are for another machine's floating point. Measured on the ci
+# scenarios with numpy, torch and OpenBLAS forced to older instruction sets (as on a machine without
+# AVX2/AVX-512), the largest changes were, relative (absolute): mm 4.7e-8 (3.5e-6 mm), cm 9.5e-8
+# (2.6e-5 cm), m/s^3 1.2e-5 (0.0057, robustcap jitter_mps3@hidden), cm/s 1.3e-6 (3.0e-5 cm/s); phase
+# frame counts identical. rel is 2.5x the largest relative change of any metric; each floor is 2-4x
+# the largest absolute change in its unit; a recovery time (none in the ci scenarios) may move by one
+# 60 Hz IMU frame.
 BANDS: dict[str, Band] = {
-    "mm": Band(0.02, 1.0),
-    "cm": Band(0.02, 0.5),
-    "m/s^3": Band(0.05, 2.0),
-    "cm/s": Band(0.05, 1.0),
-    "s": Band(0.05, 0.1),
-    "frames": Band(0.01, 2.0),
+    "mm": Band(3e-5, 1e-5),
+    "cm": Band(3e-5, 1e-4),
+    "m/s^3": Band(3e-5, 0.015),
+    "cm/s": Band(3e-5, 1e-4),
+    "s": Band(0.0, 0.02),
+    "frames": Band(0.0, 0.0),
 }
 
 
@@ -192,9 +196,13 @@ class Drift:
         where = " ".join(x for x in (self.estimator, f"{self.metric}@{self.phase}" if self.metric else "") if x)
         if self.kind in ("moved", "changed"):
             unit = unit_of(self.metric) if self.metric else ""
-            rel = f", {self.delta / self.baseline:+.1%}" if self.baseline else ""
+            ratio = self.delta / self.baseline if self.baseline else 0.0
+            rel = "" if not self.baseline else (f", {ratio:+.1%}" if abs(ratio) >= 1e-3 else f", {ratio:+.1e} relative")
             band = f", band +-{self.band:.3g} {unit}" if self.band is not None else ""
-            return (f"{self.scenario}: {where}: {_num(self.baseline)} -> {_num(self.now)} {unit} "
+            digits = 4
+            if self.delta and self.baseline:  # enough digits that baseline and now differ on the page
+                digits = min(15, max(4, 2 + math.ceil(-math.log10(abs(self.delta / self.baseline)))))
+            return (f"{self.scenario}: {where}: {_num(self.baseline, digits)} -> {_num(self.now, digits)} {unit} "
                     f"(delta {self.delta:+.4g}{rel}{band})")
         text = f"{self.scenario}: {self.kind}" + (f": {where}" if where else "")
         if self.kind in ("appeared", "vanished") and self.metric:
@@ -202,8 +210,8 @@ class Drift:
         return text + (f": {self.note}" if self.note else "")
 
 
-def _num(v: float | None) -> str:
-    return "none" if v is None else f"{v:.4g}"
+def _num(v: float | None, digits: int = 4) -> str:
+    return "none" if v is None else f"{v:.{digits}g}"
 
 
 def compare(result, baseline: dict, bands: dict[str, Band] | None = None) -> list[Drift]:

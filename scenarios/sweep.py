@@ -74,9 +74,9 @@ def _with_scene(scenario):
 
 
 ALIASES: dict[str, Alias] = {a.name: a for a in (
-    Alias("strap_deg", "strap misalignment", "deg",
-          "every strap turned this far about its limb (the shorthand straps_deg: straps[i].around_deg; "
-          "replaces the scenario's straps)", lambda s: ["straps_deg"]),
+    Alias("straps_deg", "strap misalignment", "deg",
+          "every strap turned this far about its limb (Scenario.with_params' shorthand: straps[i].around_deg "
+          "of all six; replaces the scenario's straps, random ones included)", lambda s: ["straps_deg"]),
     Alias("gyro_bias_dps", "gyro bias", "deg/s",
           "the IMU profile's turn-on gyro bias, 1-sigma per axis, drawn per sensor from the seed",
           lambda s: ["imu.gyro_bias_dps"]),
@@ -87,7 +87,7 @@ ALIASES: dict[str, Alias] = {a.name: a for a in (
           "duration_s of the scenario's first camera_off fault (no frames at all)",
           _fault_keys(("camera_off",), "unseen_s")),
     Alias("detector_jitter", "detector jitter", "fraction of the person's image height",
-          "the detector profile's 1-sigma keypoint noise, jitter_frac (mediapipe: 0.0166, ~20 px at 3 m)",
+          "the detector profile's 1-sigma keypoint noise, jitter_frac (mediapipe: 0.0166)",
           lambda s: ["detector.jitter_frac"]),
     Alias("calibration_error_deg", "calibration error", "deg",
           "the IMU-global-to-camera calibration error, 1-sigma per axis, drawn from the seed",
@@ -345,15 +345,17 @@ class SweepResult:
 
     def write(self, out_dir: str | Path, metrics: Sequence[str] = PLOTTED,
               phases: Sequence[str] | None = None) -> dict[str, Path]:
-        """sweep.json, sweep.csv and one PNG per metric (panels: phases) into `out_dir`, each
-        written atomically; the folder is made if missing."""
+        """sweep.json, sweep.csv and one PNG per metric (a panel per phase: `phases`, default
+        overall then every phase that occurred) into `out_dir`, each written atomically; the folder
+        is made if missing."""
         from scenarios.report import check_out_dir
 
         out_dir = check_out_dir(out_dir)
         paths = {"json": write_text_atomic(out_dir / "sweep.json",
                                            json.dumps(_jsonable(self.to_dict()), indent=1, allow_nan=False) + "\n"),
                  "csv": write_text_atomic(out_dir / "sweep.csv", self.csv())}
-        phases = [p for p in (phases or self.default_phases()) if p in self.phases()]
+        present = self.phases()
+        phases = [p for p in (phases or ["overall"] + [q for q in present if q != "overall"]) if p in present]
         plotted = list(metrics)
         if any(self.value(r, e, RECOVERY) is not None for r in self.rows for e in self.estimators):
             plotted.append(RECOVERY)
@@ -378,7 +380,13 @@ class SweepResult:
         others = [{}] if len(self.keys) == 1 else [{self.keys[1]: v} for v in self.grid[self.keys[1]]]
         if not phases:
             return None
-        fig, axes = plt.subplots(1, len(phases), figsize=(4.2 * len(phases), 3.4), squeeze=False)
+        ncols = min(3, len(phases))
+        nrows = -(-len(phases) // ncols)
+        fig, grid_axes = plt.subplots(nrows, ncols, figsize=(4.2 * ncols, 3.2 * nrows + 0.4), squeeze=False)
+        flat = list(grid_axes.ravel())
+        for ax in flat[len(phases):]:
+            ax.set_visible(False)
+        axes = [flat[:len(phases)]]
         styles = ["-", "--", ":", "-."]
         any_line = False
         for ax, phase in zip(axes[0], phases):
@@ -402,7 +410,8 @@ class SweepResult:
                 ax.set_xticks(xpos, [str(_cell(x)) for x in xs])
             ax.grid(alpha=0.3)
         unit = "s" if metric == RECOVERY else METRICS.get(metric, "")
-        axes[0][0].set_ylabel(f"{metric} ({unit})")
+        for ax in axes[0][::ncols]:
+            ax.set_ylabel(f"{metric} ({unit})")
         if not any_line:
             plt.close(fig)
             return None

@@ -8,6 +8,7 @@ import copy
 import csv
 import importlib.util
 import json
+import re
 from pathlib import Path
 
 import pytest
@@ -65,7 +66,7 @@ def test_compare_flags_a_metric_outside_its_band_and_not_one_inside(summary):
     assert suite.compare(summary, baseline) == []
     old = baseline["estimators"]["imu_segments"]["metrics"]["mpjpe_mm"]["overall"]
     width = suite.BANDS["mm"].width(old)
-    assert width == pytest.approx(max(1.0, 0.02 * old))
+    assert width == max(suite.BANDS["mm"].abs_floor, suite.BANDS["mm"].rel * old) > 0
     for factor, moves in ((0.6, False), (1.5, True)):
         now = copy.deepcopy(summary)
         now["estimators"]["imu_segments"]["metrics"]["mpjpe_mm"]["overall"] = old + factor * width
@@ -73,7 +74,12 @@ def test_compare_flags_a_metric_outside_its_band_and_not_one_inside(summary):
         assert [(d.kind, d.estimator, d.metric, d.phase) for d in drifts] == (
             [("moved", "imu_segments", "mpjpe_mm", "overall")] if moves else [])
     text = drifts[0].describe()
-    assert "mpjpe_mm@overall" in text and f"{old:.4g} -> {old + 1.5 * width:.4g}" in text and "band" in text
+    found = re.search(r"imu_segments mpjpe_mm@overall: ([\d.]+) -> ([\d.]+) mm \(delta ([-+\d.e]+).*band \+-([\d.e-]+) mm",
+                      text)
+    assert found, text
+    base, now_mm, delta, band = map(float, found.groups())
+    assert base == pytest.approx(old, rel=1e-6) and now_mm == pytest.approx(old + 1.5 * width, rel=1e-6)
+    assert delta == pytest.approx(1.5 * width, rel=1e-3) and band == pytest.approx(width, rel=1e-2)
     # a failed run, a vanished phase and another seed are reported too
     now = copy.deepcopy(summary)
     now["seed"] = 4
