@@ -1,7 +1,7 @@
 """RobustCap's per-frame optimisation (FACTS.md section 1), run online: one damped Gauss-Newton step
 over (pose, translation) of
 
-    E = 1 E_2D + 1 E_3D + 0.1 E_prior + 15.2 E_angle + 0.5 E_ori
+    E = 1 E_2D + 1 E_3D + 30 E_prior + 15.2 E_angle + 0.5 E_ori   (the paper: 0.1 E_prior; see W_PRIOR)
 
 started from the networks' estimate of this frame (P3's rotations, the filtered translation).
 
@@ -16,8 +16,8 @@ Terms (all residuals in metres or radians, so the paper's weights keep their mea
 - E_2D: the 33 landmarks (sim.body.anatomy sites on the estimator's skeleton) projected on the Z=1
   plane against the keypoints there, each weighted by its confidence, times the current root depth
   (a Z=1 error of 0.01 at 4 m is 4 cm: metres at the person, comparable with E_3D);
-- E_3D: the 24 joints against the network's joints (fused root-relative joints placed at the filtered
-  translation), camera frame;
+- E_3D: the 24 joints relative to the pelvis against the network's fused root-relative joints,
+  camera frame (relative, so that it shapes the pose and leaves the translation to E_2D and the filter);
 - E_prior: the pose's closeness to the network pose, the rotation increment of every body (the step
   starts at the network pose, so the residual is the increment itself);
 - E_angle: knee and elbow bending prior, the hinge's flexion angle beyond straight in the wrong
@@ -40,7 +40,12 @@ import torch
 from sim.body.anatomy import IMU_BODY, IMU_NAMES, landmark_sites
 from sim.body.skeleton import JOINT_INDEX, NUM_JOINTS, PARENTS, Skeleton
 
-W_2D, W_3D, W_PRIOR, W_ANGLE, W_ORI = 1.0, 1.0, 0.1, 15.2, 0.5
+# The paper's weights but E_prior's: at 0.1 one step bends the pose to fit 2D keypoints of a body
+# whose proportions the estimator does not know (the mean skeleton's landmarks against the subject's)
+# and to the detector's jitter. On two walk_eval test sessions (root-relative E_3D) in-view
+# PA-MPJPE was 32/32 mm at 0.1, 28/27 at 10, 26/24 at 30 and 23/22 without the optimisation, while
+# TE was 99/71 cm at 0.1, 100/75 at 10, 100/76 at 30 and 194/239 without (weights of an earlier run).
+W_2D, W_3D, W_PRIOR, W_ANGLE, W_ORI = 1.0, 1.0, 30.0, 15.2, 0.5
 DAMPING = 1e-4          # Levenberg term on the normal equations (the prior already regularises the rotations)
 MAX_ROTATION_RAD = 0.3  # a step's increment per body and of the translation is clipped to these
 MAX_TRANSLATION_M = 0.3
@@ -136,8 +141,11 @@ class PoseOptimizer:
         J_pts = np.concatenate([Jw, np.broadcast_to(np.eye(3), (len(points), 3, 3))], axis=2)  # (57, 3, 75)
         rows, res, terms = [], [], {}
 
-        r3 = (P - target_joints_m) * np.sqrt(W_3D)
-        rows.append(J_pts[:NUM_JOINTS].reshape(-1, 75) * np.sqrt(W_3D))
+        # Root-relative: the target's placement is this frame's filtered translation itself, so an
+        # absolute residual would move the translation by the pose mismatch every frame (a drift
+        # while unseen); the translation answers to E_2D and the filter only.
+        r3 = ((P - P[0]) - (target_joints_m - target_joints_m[0])) * np.sqrt(W_3D)
+        rows.append((J_pts[:NUM_JOINTS] - J_pts[0]).reshape(-1, 75) * np.sqrt(W_3D))
         res.append(r3.reshape(-1))
         terms["e_3d"] = float(r3.ravel() @ r3.ravel())
 
