@@ -125,9 +125,9 @@ def _run(jobs: list[tuple], workers: int | None, progress: str | None) -> Pool:
             pool.add(Pool.from_dict(fn(*args)))
             bar.update()
     else:
-        from sim.datasets.build import _start_ray
+        from sim.datasets.build import start_ray
 
-        ray, started = _start_ray(workers, None)
+        ray, started = start_ray(workers, None)
         try:
             remotes = {fn: ray.remote(num_cpus=1)(fn) for fn in {job[0] for job in jobs}}
             pending = [remotes[fn].remote(*args) for fn, *args in jobs]

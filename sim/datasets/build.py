@@ -421,7 +421,7 @@ def _other_software(runs: list[dict], who: dict) -> list[dict]:
 # The whole dataset
 
 
-def _start_ray(workers: int | None, address: str | None):
+def start_ray(workers: int | None, address: str | None):
     """Ray: the instance already running in this process, a new local one, or a cluster's."""
     import logging
 
@@ -502,7 +502,7 @@ def _run_tasks(spec, todo: list[ShardTask], existing: set[str], out_dir: Path, e
     from tqdm import tqdm
 
     t0 = time.perf_counter()
-    ray, started = _start_ray(workers, address)
+    ray, started = start_ray(workers, address)
     stats.ray_start_s = time.perf_counter() - t0
     try:
         remote = ray.remote(num_cpus=1, max_retries=1, retry_exceptions=False)(_remote_make_shard)
@@ -569,3 +569,6 @@ def _dist_mean(dist) -> float:
     if dist.kind == "choice":
         return sum(float(v) * float(w) for v, w in zip(dist.values, dist.weights)) / sum(map(float, dist.weights))
     return sum(map(float, dist.values)) / len(dist.values)
+
+
+_start_ray = start_ray  # the earlier private name, still imported by scenarios.suite
