@@ -54,9 +54,9 @@ class Band:
 # Bands by metric unit (docs/SWEEPS.md, "Tolerance bands"). The same machine and seed give the same
 # numbers bit for bit; these bands are for another machine's floating point. Measured on the ci
 # scenarios with numpy, torch and OpenBLAS forced to older instruction sets (as on a machine without
-# AVX2/AVX-512), the largest changes were, relative (absolute): mm 4.7e-8 (3.5e-6 mm), cm 9.5e-8
-# (2.6e-5 cm), m/s^3 1.2e-5 (0.0057, robustcap jitter_mps3@hidden), cm/s 1.3e-6 (3.0e-5 cm/s); phase
-# frame counts identical. rel is 2.5x the largest relative change of any metric; each floor is 2-4x
+# AVX2/AVX-512), the largest changes were, relative (absolute): mm 4.7e-8 (3.5e-6 mm), cm 6.7e-7
+# (2.6e-5 cm), m/s^3 1.2e-5 (0.0070, robustcap jitter_mps3), cm/s 1.3e-6 (3.0e-5 cm/s); phase frame
+# counts identical. rel is 2.5x the largest relative change of any metric; each floor is 2-4x
 # the largest absolute change in its unit; a recovery time (none in the ci scenarios) may move by one
 # 60 Hz IMU frame.
 BANDS: dict[str, Band] = {
@@ -351,8 +351,10 @@ def run_task(scenario, seed: int, estimators: Sequence[str] | None = None) -> di
 
 def parallel_map(fn: Callable, items: Sequence[tuple], workers: int | None = None, address: str | None = None,
                  progress: bool = False, desc: str = "") -> list:
-    """[fn(*item) for item in items], as Ray tasks (one CPU each, OMP_NUM_THREADS=1) when more than
-    one core is there (or `address` names a cluster), else in this process. Ray is started the way
+    """[fn(*item) for item in items] for a `run_task`-like `fn` (a module-level function returning
+    {"summary", "seconds", "error"}; a Ray worker that dies gives that form with the error), as Ray
+    tasks (one CPU each, OMP_NUM_THREADS=1) when more than one core is there (or `address` names a
+    cluster), else in this process. Ray is started the way
     sim.datasets.build starts it, in a short temporary folder of its own (its socket paths must stay
     under 107 bytes) that is removed afterwards; an instance already running in this process is used."""
     from tqdm import tqdm
@@ -398,7 +400,7 @@ def _ray_map(fn: Callable, items: Sequence[tuple], workers: int | None, address:
                 try:
                     results[k] = ray.get(done[0])
                 except ray.exceptions.RayError as exc:  # the worker died (memory, a signal)
-                    results[k] = {"summary": None, "seconds": float("nan"),
+                    results[k] = {"summary": None, "seconds": 0.0,
                                   "error": error_text(getattr(exc, "cause", None) or exc)}
                 bar.update(1)
             return results

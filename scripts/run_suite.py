@@ -63,9 +63,9 @@ def main(argv: list[str] | None = None) -> int:
                            baselines_dir=Path(args.baselines) if args.baselines else BASELINES_DIR,
                            update_baselines=args.update_baselines, address=args.address,
                            bands=EXACT if args.exact else None, progress=not args.quiet)
-        print(result.report())
         if args.json:
             write_text_atomic(args.json, json.dumps(result.to_dict(), indent=1, allow_nan=False) + "\n")
+        print(result.report())
     except TestbedError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
