@@ -24,7 +24,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from sim.cli_args import whole_number  # noqa: E402
-from sim.errors import TestbedError  # noqa: E402
+from sim.errors import ConfigError, TestbedError  # noqa: E402
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 
@@ -34,6 +34,15 @@ def list_aliases() -> str:
 
     width = max(len(a) for a in ALIASES)
     return "\n".join(f"{a.name.ljust(width)}  {a.family} ({a.unit}): {a.doc}" for a in ALIASES.values())
+
+
+def table_names(text: str, flag: str, known) -> list[str]:
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    bad = [n for n in names if n not in known]
+    if bad or not names:
+        raise ConfigError(f"{flag} {text!r}: {'unknown ' + ', '.join(bad) if bad else 'empty'}; "
+                           f"known: {', '.join(known)}")
+    return names
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -52,6 +61,10 @@ def main(argv: list[str] | None = None) -> int:
                         help="runs at once (default: every core; 1: in this process, no Ray)")
     parser.add_argument("--address", default=None,
                         help="an existing Ray cluster: 'auto', 'host:6379' or 'ray://host:10001'")
+    parser.add_argument("--metrics", default="mpjpe_mm,te_cm",
+                        help="the printed table's metrics, comma-separated (default mpjpe_mm,te_cm; files hold all)")
+    parser.add_argument("--phases", default=None,
+                        help="the printed table's phases, comma-separated (default: overall and the criteria's)")
     parser.add_argument("--aliases", action="store_true", help="list the named parameters and exit")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
@@ -63,16 +76,19 @@ def main(argv: list[str] | None = None) -> int:
     os.environ.setdefault("MUJOCO_GL", "egl")
     try:
         from scenarios import registry
+        from scenarios.metrics import ALL_PHASES, METRICS
         from scenarios.sweep import parse_grid, run_sweep
 
         grid = parse_grid(args.param)
+        metrics = table_names(args.metrics, "--metrics", METRICS)
+        phases = table_names(args.phases, "--phases", ALL_PHASES) if args.phases else None
         scenario = registry.get(args.scenario)
         if not scenario.available():
             raise TestbedError(f"scenario '{scenario.name}': its clips are absent ({', '.join(scenario.missing())})")
         out = Path(args.out) if args.out else Path("out") / "sweeps" / scenario.name
         result = run_sweep(scenario, grid, seeds=args.seeds, estimators=args.estimator, workers=args.workers,
                            settings=args.set, address=args.address, out_dir=out, progress=not args.quiet)
-        print(result.table())
+        print(result.table(metrics, phases))
         print(f"\n{len(result.rows)} runs in {result.wall_s:.1f} s on {result.workers} worker(s); wrote "
               + ", ".join(str(p) for p in result.paths.values()))
     except TestbedError as exc:
