@@ -370,9 +370,19 @@ def parallel_map(fn: Callable, items: Sequence[tuple], workers: int | None = Non
                 out.append(fn(*item))
                 bar.update(1)
             return out
-        return _ray_map(fn, items, n_workers if workers is not None or address is None else None, address, bar)
+        try:
+            return _ray_map(fn, items, n_workers if workers is not None or address is None else None, address, bar)
+        except _RayStartError as exc:
+            if address is not None:
+                raise ConfigError(f"--address {address}: cannot connect to Ray ({exc})") from None
+            print(f"note: a local Ray instance could not start ({exc}); running in this process", file=sys.stderr)
+            return [fn(*item) for item in items]
     finally:
         bar.close()
+
+
+class _RayStartError(Exception):
+    """Ray could not start or connect (the runs fall back to this process, or an --address fails)."""
 
 
 def _ray_map(fn: Callable, items: Sequence[tuple], workers: int | None, address: str | None, bar) -> list:
@@ -384,7 +394,10 @@ def _ray_map(fn: Callable, items: Sequence[tuple], workers: int | None, address:
         ray_tmp = tempfile.mkdtemp(prefix="rs", dir="/tmp" if os.path.isdir("/tmp") else None)
         os.environ["RAY_TMPDIR"] = ray_tmp
     try:
-        ray, started = _start_ray(workers, address)
+        try:
+            ray, started = _start_ray(workers, address)
+        except Exception as exc:  # noqa: BLE001 - whatever stops Ray from starting
+            raise _RayStartError(error_text(exc)) from exc
         try:
             remote = ray.remote(num_cpus=1, max_retries=0)(fn).options(runtime_env={"env_vars": dict(WORKER_ENV)})
             limit = workers if workers is not None else max(1, 2 * int(ray.cluster_resources().get("CPU", 1)))
