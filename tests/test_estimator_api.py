@@ -194,7 +194,7 @@ def test_the_smallest_contract_keeping_estimator_passes():
     (PeeksAtFuture, "causality: changing the inputs after step"),
     (NonDeterministic, "determinism: two fresh instances differ at step 0: diagnostics.sigma"),
     (WrongShapes, "expected float64 (24, 4)"),
-    (WorldFrame, "deg (median) from the truth in the camera frame"),
+    (WorldFrame, "deg (median) from the truth's in the camera frame"),
     (DoesNotFlagHeld, "had a dropped or non-finite sample but imu_held does not flag them"),
     (ReadsGroundTruth, "Recording.__getitem__ was called while the estimator ran"),
     (ForgetsReset, "reset: an instance reset after another recording differs"),
