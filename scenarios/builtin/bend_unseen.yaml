@@ -21,7 +21,9 @@ session:
   straps: random
   seed: 404
 estimators: [robustcap, imu_only, vision_only, no_feedback_p1]
+# Thresholds: pass ~1.25x, acceptable ~2x of robustcap's figure at seed 404 (scripts/measure_scenarios.py,
+# weights of step 2000/3000, sha256 af28d01e2dc5, 06:40 UTC); the measured value follows each line.
 criteria:
-  - {metric: mpjpe_mm, phase: visible, pass: 100, acceptable: 160}
-  - {metric: mpjpe_mm, phase: hidden, pass: 150, acceptable: 250}
-  - {metric: mpjpe_mm, phase: hidden, pass: 200, acceptable: 300, estimator: no_feedback_p1, required: false}
+  - {metric: mpjpe_mm, phase: visible, pass: 90, acceptable: 145}  # measured 73.5
+  - {metric: mpjpe_mm, phase: hidden, pass: 140, acceptable: 225}  # measured 111.7
+  - {metric: mpjpe_mm, phase: hidden, pass: 140, acceptable: 225, estimator: no_feedback_p1, required: false}  # measured 111.7

@@ -15,6 +15,8 @@ session:
   straps: random
   seed: 1111
 estimators: [robustcap, imu_only, vision_only]
+# Thresholds: pass ~1.25x, acceptable ~2x of robustcap's figure at seed 1111 (scripts/measure_scenarios.py,
+# weights of step 2000/3000, sha256 af28d01e2dc5, 06:40 UTC); the measured value follows each line.
 criteria:
-  - {metric: mpjpe_mm, phase: overall, pass: 100, acceptable: 160}
-  - {metric: te_cm, phase: overall, pass: 30, acceptable: 50}
+  - {metric: mpjpe_mm, phase: overall, pass: 75, acceptable: 125}  # measured 61.3
+  - {metric: te_cm, phase: overall, pass: 25, acceptable: 40}  # measured 20.9

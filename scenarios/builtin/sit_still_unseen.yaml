@@ -22,8 +22,10 @@ session:
   straps: random
   seed: 303
 estimators: [robustcap, imu_only, vision_only, no_feedback_p1]
+# Thresholds: pass ~1.25x, acceptable ~2x of robustcap's figure at seed 303 (scripts/measure_scenarios.py,
+# weights of step 2000/3000, sha256 af28d01e2dc5, 06:40 UTC); the measured value follows each line.
 criteria:
-  - {metric: mpjpe_mm, phase: visible, pass: 100, acceptable: 160}
-  - {metric: mpjpe_mm, phase: hidden, pass: 150, acceptable: 250}
-  - {metric: te_cm, phase: hidden, pass: 30, acceptable: 50}
-  - {metric: mpjpe_mm, phase: hidden, pass: 200, acceptable: 300, estimator: no_feedback_p1, required: false}
+  - {metric: mpjpe_mm, phase: visible, pass: 40, acceptable: 65}  # measured 33.6
+  - {metric: mpjpe_mm, phase: hidden, pass: 50, acceptable: 85}  # measured 41.6
+  - {metric: te_cm, phase: hidden, pass: 25, acceptable: 40}  # measured 21
+  - {metric: mpjpe_mm, phase: hidden, pass: 50, acceptable: 85, estimator: no_feedback_p1, required: false}  # measured 41.6
