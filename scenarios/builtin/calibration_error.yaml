@@ -1,6 +1,6 @@
 # The IMU-to-camera calibration is off by a few degrees: the session spec expresses it as the IMU
 # profile's calibration_error_deg (1-sigma per axis of the drawn rotation error; seed 909 draws
-# the rotation the recording's meta calibration_error_quat holds). Sweep it with
+# a 3.3 deg rotation, in the recording's meta calibration_error_quat). Sweep it with
 # with_params({"imu.calibration_error_deg": ...}).
 name: calibration_error
 version: 1
