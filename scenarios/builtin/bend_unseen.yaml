@@ -22,8 +22,8 @@ session:
   seed: 404
 estimators: [robustcap, imu_only, vision_only, no_feedback_p1]
 # Thresholds: pass ~1.25x, acceptable ~2x of robustcap's figure at seed 404 (scripts/measure_scenarios.py,
-# weights of step 2000/3000, sha256 af28d01e2dc5, 06:40 UTC); the measured value follows each line.
+# the trained weights of 06:53 UTC: step 3000/3000, sha256 b9b86cab4bf0); the measured value follows each line.
 criteria:
-  - {metric: mpjpe_mm, phase: visible, pass: 90, acceptable: 145}  # measured 73.5
-  - {metric: mpjpe_mm, phase: hidden, pass: 140, acceptable: 225}  # measured 111.7
-  - {metric: mpjpe_mm, phase: hidden, pass: 140, acceptable: 225, estimator: no_feedback_p1, required: false}  # measured 111.7
+  - {metric: mpjpe_mm, phase: visible, pass: 80, acceptable: 130}  # measured 63.8
+  - {metric: mpjpe_mm, phase: hidden, pass: 135, acceptable: 220}  # measured 109.9
+  - {metric: mpjpe_mm, phase: hidden, pass: 135, acceptable: 220, estimator: no_feedback_p1, required: false}  # measured 109.6

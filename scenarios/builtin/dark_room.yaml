@@ -22,8 +22,8 @@ session:
   seed: 505
 estimators: [robustcap, imu_only, vision_only]
 # Thresholds: pass ~1.25x, acceptable ~2x of robustcap's figure at seed 505 (scripts/measure_scenarios.py,
-# weights of step 2000/3000, sha256 af28d01e2dc5, 06:40 UTC); the measured value follows each line.
+# the trained weights of 06:53 UTC: step 3000/3000, sha256 b9b86cab4bf0); the measured value follows each line.
 criteria:
-  - {metric: mpjpe_mm, phase: visible, pass: 55, acceptable: 90}  # measured 45.3
-  - {metric: mpjpe_mm, phase: dark, pass: 65, acceptable: 105}  # measured 51.6
-  - {metric: te_cm, phase: dark, pass: 40, acceptable: 65}  # measured 31.7
+  - {metric: mpjpe_mm, phase: visible, pass: 50, acceptable: 80}  # measured 38.8
+  - {metric: mpjpe_mm, phase: dark, pass: 65, acceptable: 100}  # measured 50.5
+  - {metric: te_cm, phase: dark, pass: 29, acceptable: 45}  # measured 23.5

@@ -17,8 +17,8 @@ session:
   seed: 1010
 estimators: [robustcap, imu_only, vision_only]
 # Thresholds: pass ~1.25x, acceptable ~2x of robustcap's figure at seed 1010 (scripts/measure_scenarios.py,
-# weights of step 2000/3000, sha256 af28d01e2dc5, 06:40 UTC); the measured value follows each line.
+# the trained weights of 06:53 UTC: step 3000/3000, sha256 b9b86cab4bf0); the measured value follows each line.
 criteria:
-  - {metric: mpjpe_mm, phase: overall, pass: 55, acceptable: 90}  # measured 43.8
-  - {metric: te_cm, phase: overall, pass: 45, acceptable: 70}  # measured 36.1
-  - {metric: jitter_mps3, phase: overall, pass: 55000, acceptable: 85000, required: false}  # measured 43619.4
+  - {metric: mpjpe_mm, phase: overall, pass: 40, acceptable: 65}  # measured 32.7
+  - {metric: te_cm, phase: overall, pass: 36, acceptable: 55}  # measured 28.5
+  - {metric: jitter_mps3, phase: overall, pass: 48000, acceptable: 76000, required: false}  # measured 38157.4

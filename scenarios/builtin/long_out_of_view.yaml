@@ -18,10 +18,10 @@ session:
   seed: 606
 estimators: [robustcap, imu_only, vision_only, no_feedback_t3]
 # Thresholds: pass ~1.25x, acceptable ~2x of robustcap's figure at seed 606 (scripts/measure_scenarios.py,
-# weights of step 2000/3000, sha256 af28d01e2dc5, 06:40 UTC); the measured value follows each line.
+# the trained weights of 06:53 UTC: step 3000/3000, sha256 b9b86cab4bf0); the measured value follows each line.
 criteria:
-  - {metric: mpjpe_mm, phase: visible, pass: 85, acceptable: 135}  # measured 67
-  - {metric: mpjpe_mm, phase: out_of_view, pass: 90, acceptable: 140}  # measured 70.9
-  - {metric: te_cm, phase: reentry, pass: 70, acceptable: 110}  # measured 54.5
-  - {metric: recovery_s, phase: overall, pass: 4, acceptable: 6.5}  # measured 3.18
-  - {metric: te_cm, phase: reentry, pass: 75, acceptable: 120, estimator: no_feedback_t3, required: false}  # measured 60.3
+  - {metric: mpjpe_mm, phase: visible, pass: 65, acceptable: 105}  # measured 51.4
+  - {metric: mpjpe_mm, phase: out_of_view, pass: 75, acceptable: 120}  # measured 59.8
+  - {metric: te_cm, phase: reentry, pass: 70, acceptable: 115}  # measured 57.8
+  - {metric: recovery_s, phase: overall, pass: 3.5, acceptable: 5.75}  # measured 2.83
+  - {metric: te_cm, phase: reentry, pass: 75, acceptable: 120, estimator: no_feedback_t3, required: false}  # measured 59.7

@@ -22,9 +22,9 @@ session:
   seed: 101
 estimators: [robustcap, imu_only, vision_only]
 # Thresholds: pass ~1.25x, acceptable ~2x of robustcap's figure at seed 101 (scripts/measure_scenarios.py,
-# weights of step 2000/3000, sha256 af28d01e2dc5, 06:40 UTC); the measured value follows each line.
+# the trained weights of 06:53 UTC: step 3000/3000, sha256 b9b86cab4bf0); the measured value follows each line.
 criteria:
-  - {metric: mpjpe_mm, phase: visible, pass: 65, acceptable: 105}  # measured 52.9
-  - {metric: mpjpe_mm, phase: partly_occluded, pass: 65, acceptable: 105}  # measured 52.1
-  - {metric: mpjpe_mm, phase: hidden, pass: 75, acceptable: 120}  # measured 60.4
-  - {metric: te_cm, phase: hidden, pass: 55, acceptable: 90}  # measured 44.9
+  - {metric: mpjpe_mm, phase: visible, pass: 55, acceptable: 90}  # measured 43.8
+  - {metric: mpjpe_mm, phase: partly_occluded, pass: 50, acceptable: 80}  # measured 41.1
+  - {metric: mpjpe_mm, phase: hidden, pass: 65, acceptable: 105}  # measured 52
+  - {metric: te_cm, phase: hidden, pass: 60, acceptable: 95}  # measured 46.8

@@ -18,10 +18,10 @@ session:
   seed: 202
 estimators: [robustcap, imu_only, vision_only, no_feedback_t3]
 # Thresholds: pass ~1.25x, acceptable ~2x of robustcap's figure at seed 202 (scripts/measure_scenarios.py,
-# weights of step 2000/3000, sha256 af28d01e2dc5, 06:40 UTC); the measured value follows each line.
+# the trained weights of 06:53 UTC: step 3000/3000, sha256 b9b86cab4bf0); the measured value follows each line.
 criteria:
-  - {metric: mpjpe_mm, phase: visible, pass: 95, acceptable: 150}  # measured 75.9
-  - {metric: te_cm, phase: reentry, pass: 55, acceptable: 90}  # measured 44.6
-  - {metric: mpjpe_mm, phase: reentry, pass: 90, acceptable: 145}  # measured 73.3
-  - {metric: recovery_s, phase: overall, pass: 2, acceptable: 4, required: false}  # never recovered (TE stayed above 20 cm): a target, not a measurement
-  - {metric: te_cm, phase: reentry, pass: 55, acceptable: 90, estimator: no_feedback_t3, required: false}  # measured 44.6
+  - {metric: mpjpe_mm, phase: visible, pass: 85, acceptable: 135}  # measured 66.7
+  - {metric: te_cm, phase: reentry, pass: 60, acceptable: 95}  # measured 48.4
+  - {metric: mpjpe_mm, phase: reentry, pass: 75, acceptable: 120}  # measured 61.1
+  - {metric: recovery_s, phase: overall, pass: 0.75, acceptable: 1.25}  # measured 0.57
+  - {metric: te_cm, phase: reentry, pass: 60, acceptable: 95, estimator: no_feedback_t3, required: false}  # measured 48.4

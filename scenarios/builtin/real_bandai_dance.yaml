@@ -15,7 +15,7 @@ session:
   seed: 1313
 estimators: [robustcap, imu_only, vision_only]
 # Thresholds: pass ~1.25x, acceptable ~2x of robustcap's figure at seed 1313 (scripts/measure_scenarios.py,
-# weights of step 2000/3000, sha256 af28d01e2dc5, 06:40 UTC); the measured value follows each line.
+# the trained weights of 06:53 UTC: step 3000/3000, sha256 b9b86cab4bf0); the measured value follows each line.
 criteria:
-  - {metric: mpjpe_mm, phase: overall, pass: 125, acceptable: 200}  # measured 100.7
-  - {metric: te_cm, phase: overall, pass: 45, acceptable: 70}  # measured 34.4
+  - {metric: mpjpe_mm, phase: overall, pass: 130, acceptable: 205}  # measured 102.5
+  - {metric: te_cm, phase: overall, pass: 45, acceptable: 75}  # measured 37
