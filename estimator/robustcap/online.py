@@ -41,6 +41,7 @@ position, no vision, no optimisation).
 
 from __future__ import annotations
 
+import functools
 import os
 import time
 from pathlib import Path
@@ -108,8 +109,24 @@ def load_networks(weights: str | Path | RobustCapNetworks | None, variant: str =
                               f"`.venv/bin/python scripts/train.py{flags}` (or set {WEIGHTS_ENV} to a folder "
                               f"holding {WEIGHT_FILES[variant]}, or pass weights=PATH)")
         weights = path
-    model, _ = load_checkpoint(weights)
-    return model
+    path = Path(weights)
+    stat = path.stat() if path.is_file() else None
+    if stat is None:
+        model, _ = load_checkpoint(weights)  # its own error for a missing file
+        return model
+    return _load_cached(str(path.resolve()), stat.st_mtime_ns, stat.st_size)
+
+
+@functools.lru_cache(maxsize=8)
+def _load_cached(path: str, mtime_ns: int, size: int) -> RobustCapNetworks:
+    """One RobustCapNetworks per weights file and version, shared by the estimators made from it:
+    they keep their recurrent states themselves and run the networks in eval mode without
+    gradients, so sharing is safe, and a check or an evaluation that makes many estimators does not
+    read the file each time (a rewritten file has another mtime and is read again)."""
+    from estimator.robustcap.training import load_checkpoint
+
+    model, _ = load_checkpoint(path)
+    return model.eval()
 
 
 class RobustCapEstimator(Estimator):
