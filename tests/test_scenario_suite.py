@@ -163,3 +163,18 @@ def test_bad_params_get_one_clear_error_before_anything_runs(tiny, tmp_path, cap
     code = _script("run_sweep").main([str(tiny), "--param", "faults.3.duration_s=1,2", "--out", str(out)])
     assert code == 2 and not out.exists()
     assert "faults.3.duration_s" in capsys.readouterr().err
+
+
+def test_every_ci_scenario_has_a_baseline_of_its_current_spec():
+    """The committed baselines are those of the ci scenarios as they are now (an edited scenario
+    needs --update-baselines); the numbers themselves are compared by scripts/run_suite.py in .ci/run."""
+    from scenarios import registry
+
+    for name in registry.names("ci"):
+        scenario = registry.get(name)
+        baseline = suite.load_baseline(suite.baseline_path(name))
+        assert baseline is not None, f"no baseline for {name}: run scripts/run_suite.py --update-baselines"
+        assert (baseline["version"], baseline["seed"], baseline["spec_digest"]) == (
+            scenario.version, scenario.session.seed, suite.spec_digest(scenario)), name
+        assert set(baseline["estimators"]) == set(scenario.estimators)
+        assert all(e["error"] is None for e in baseline["estimators"].values()), name
