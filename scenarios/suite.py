@@ -54,10 +54,10 @@ class Band:
 # Bands by metric unit (docs/SWEEPS.md, "Tolerance bands"). The same machine and seed give the same
 # numbers bit for bit; these bands are for another machine's floating point. Measured on the ci
 # scenarios with numpy, torch and OpenBLAS forced to older instruction sets (as on a machine without
-# AVX2/AVX-512), the largest changes were, relative (absolute): mm 4.7e-8 (3.5e-6 mm), cm 6.7e-7
-# (2.6e-5 cm), m/s^3 1.2e-5 (0.0070, robustcap jitter_mps3), cm/s 1.3e-6 (3.0e-5 cm/s); phase frame
-# counts identical. rel is 2.5x the largest relative change of any metric; each floor is 2-4x
-# the largest absolute change in its unit; a recovery time (none in the ci scenarios) may move by one
+# AVX2/AVX-512), the largest changes were, relative (absolute): mm 9.4e-8 (5.6e-6 mm), cm 6.7e-7
+# (2.6e-5 cm), m/s^3 1.3e-5 (0.030, vision_only jitter_mps3), cm/s 1.3e-6 (3.4e-5 cm/s); phase frame
+# counts identical; no change used more than 0.44 of its band. rel is 2.3x the largest relative
+# change of any metric; each floor is about 2-5x the largest absolute change in its unit; a recovery time (none in the ci scenarios) may move by one
 # 60 Hz IMU frame.
 BANDS: dict[str, Band] = {
     "mm": Band(3e-5, 1e-5),
