@@ -181,7 +181,7 @@ def render_scenarios(part: dict, meta: dict) -> str:
             lines.append("")
         if data["verdicts"]:
             lines += ["| criterion | measured | verdict |", "|---|---|---|"]
-            lines += [f"| {v['label']}{'' if v['required'] else ' (not required)'} | {_fmt(v['value'], 2)} | {v['verdict']} |"
+            lines += [f"| {v['label']} | {_fmt(v['value'], 2)} | {v['verdict']} |"
                       for v in data["verdicts"]]
             lines.append("")
     return "\n".join(lines).rstrip() + "\n"
@@ -234,8 +234,11 @@ def _claim(text: str, holds: bool | None, figures: str) -> str:
     return f"| {text} | {figures} | {mark} |"
 
 
+MARGIN = 0.02  # a comparison holds when the first figure is lower by more than this fraction
+
+
 def _lower(a, b) -> bool | None:
-    return None if a is None or b is None else a < b
+    return None if a is None or b is None else a < (1.0 - MARGIN) * b
 
 
 def render(parts: dict, args) -> str:
@@ -315,7 +318,9 @@ def render(parts: dict, args) -> str:
             claims.append(_claim(f"a {s['minutes']:g}-minute stream: finite, bounded state, flat memory", ok,
                                  f"{s['nonfinite_outputs']} non-finite, max |c| {s['max_abs_c']}, RSS "
                                  f"{s['rss_first_minute_mb']} -> {s['rss_last_minute_mb']} MB"))
-    lines += ["## The comparisons of issue 9", "", "| claim | figures | |", "|---|---|---|", *claims, ""]
+    lines += ["## The comparisons of issue 9", "",
+              f"A comparison \"A beats B\" holds when A's figure is lower than B's by more than {100 * MARGIN:.0f} %.", "",
+              "| claim | figures | |", "|---|---|---|", *claims, ""]
 
     def section(title: str, part: dict | None, note: str, metrics=("mpjpe_mm", "te_cm", "pa_mpjpe_mm")):
         if not part:
@@ -325,7 +330,7 @@ def render(parts: dict, args) -> str:
         pool = _pool(part)
         out = [f"## {title}", "", note, "",
                f"{pool.sessions} sessions of `{part['spec']}` ({part['split']} split), {part['wall_s']} s on "
-               f"{args.workers if 'workers' not in part else part['workers']} Ray workers. Means per phase "
+               f"{part.get('workers', args.workers)} worker(s). Means per phase "
                "(frames of each phase on the first row).", ""]
         for metric in metrics:
             out += _phase_table(pool, part["estimators"], metric) + [""]
@@ -343,8 +348,8 @@ def render(parts: dict, args) -> str:
     if unseen and "scenarios" in unseen:
         from scenarios.evaluate import Pool
         lines += ["## Still while unseen", "",
-                  f"The scenarios {', '.join(f'`{n}`' for n in unseen['scenarios'])} with seeds "
-                  f"{unseen['seeds'][0]}.. (+{len(unseen['seeds'])}): the person sits (bends) in view, then the "
+                  f"The scenarios {', '.join(f'`{n}`' for n in unseen['scenarios'])}, each with "
+                  f"{len(unseen['seeds'])} seeds (its pinned seed and the next ones): the person sits (bends) in view, then the "
                   "camera loses them; six IMUs alone cannot tell sitting from standing still.", ""]
         for name, data in unseen["scenarios"].items():
             pool = Pool.from_dict(data)
