@@ -158,7 +158,7 @@ def render_scenarios(part: dict, meta: dict) -> str:
              "estimator with the shipped weights, scored by `scenarios.metrics` (docs/METRICS.md) per camera phase;",
              "then each scenario's criteria. `python scripts/run_scenario.py NAME --estimator ...` gives the same numbers.", ""]
     if meta:
-        lines += [f"Run {meta.get('date')} at commit `{meta.get('commit')}` on {meta.get('machine')}, "
+        lines += [f"Computed at commit `{part.get('commit', meta.get('commit'))}` on {meta.get('machine')}, "
                   f"{part['wall_s']} s in all.", ""]
     if part.get("skipped"):
         lines += ["Skipped (their clips are absent): " + ", ".join(f"`{n}`" for n in part["skipped"]) + ".", ""]
@@ -253,7 +253,8 @@ def render(parts: dict, args) -> str:
              "Weights: the shipped estimator/weights/*.pt (their manifests: estimator/weights/*.json).", ""]
     meta = parts.get("_meta", {})
     if meta:
-        lines += [f"Run {meta.get('date')} at commit `{meta.get('commit')}` on {meta.get('machine')}.", ""]
+        lines += [f"Rendered {meta.get('date')} at commit `{meta.get('commit')}` on {meta.get('machine')}; each part "
+                  "names the commit its figures were computed at.", ""]
     claims = []
     test = parts.get("test")
     if test and "pool" in test:
@@ -329,7 +330,8 @@ def render(parts: dict, args) -> str:
             return [f"## {title}", "", f"Skipped: {part['skipped']}.", ""]
         pool = _pool(part)
         out = [f"## {title}", "", note, "",
-               f"{pool.sessions} sessions of `{part['spec']}` ({part['split']} split), {part['wall_s']} s on "
+               f"{pool.sessions} sessions of `{part['spec']}` ({part['split']} split), computed at commit "
+               f"`{part.get('commit', '?')}` in {part['wall_s']} s on "
                f"{part.get('workers', args.workers)} worker(s). Means per phase "
                "(frames of each phase on the first row).", ""]
         for metric in metrics:
@@ -367,6 +369,10 @@ def render(parts: dict, args) -> str:
     return "\n".join(lines).rstrip() + "\n"
 
 
+def _commit() -> str:
+    return subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
+
+
 def main(argv=None) -> int:
     args = parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
@@ -382,11 +388,11 @@ def main(argv=None) -> int:
                 else:
                     data = run_benchmark(part, args)
                 data["workers"] = args.workers
+                data["commit"] = _commit()
                 write_text_atomic(args.out / f"{part}.json", json.dumps(data, indent=1))
                 print(f"{part}: written {args.out / f'{part}.json'}", file=sys.stderr)
         parts = {p: json.loads((args.out / f"{p}.json").read_text()) for p in PARTS if (args.out / f"{p}.json").is_file()}
-        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
-        parts["_meta"] = {"date": datetime.date.today().isoformat(), "commit": commit,
+        parts["_meta"] = {"date": datetime.date.today().isoformat(), "commit": _commit(),
                           "machine": f"{os.cpu_count()} CPU cores, {platform.machine()}"}
         write_text_atomic(args.results, render(parts, args))
         print(f"written {args.results}", file=sys.stderr)
