@@ -235,6 +235,26 @@ def _claim(text: str, holds: bool | None, figures: str) -> str:
 
 
 MARGIN = 0.02  # a comparison holds when the first figure is lower by more than this fraction
+# Where the comparisons fail and why: the diagnosis of the figures above (docs/ESTIMATORS.md has the
+# measurements behind it); rewrite it when the estimator changes.
+WHY_NOT = """### Where they do not hold, and why
+
+- **The feedbacks make no measurable difference** (`no_feedback_t3`, `no_feedback_p1` within 1 % of
+  `robustcap` everywhere, so the ablation order fails at its middle step). The per-frame Gauss-Newton
+  step of the optimisation places the body from the 2D keypoints whenever there are any (its
+  translation has no prior), so the complementary filter and T3 have no say while the person is
+  seen; while unseen the filter integrates velocity alone (a = 0.05 sigma = 0). T3's hidden state,
+  fed or not while unseen, therefore never reaches the output. The paper's single L-BFGS iteration is
+  a small step that leaves the filter in charge. The same full step makes `robustcap` jittery (about
+  20,000 m/s^3 in view against `no_optimization`'s 700).
+- **T3 alone does not find depth online**: it is trained from each window's true initial state and
+  runs online from a rest depth (5 m); `no_optimization`'s TE is 2-3 m in view.
+- **P1 keeps a seated or bent pose by itself** in the unseen scenarios (its LSTM saw the motion), and
+  its feedback fires rarely, so there is little for the feedback to repair.
+- **Bandai clips** (real motion of other styles, 1.84x the walking MPJPE) are farther from the
+  procedural and CMU training motions than the 1.5x asked for.
+- What would change it: a translation prior (or a damped step) in the optimisation, T3 and the other
+  networks trained from perturbed or rest initial states, and scenarios where P1 loses the pose."""
 
 
 def _lower(a, b) -> bool | None:
@@ -301,7 +321,7 @@ def render(parts: dict, args) -> str:
                 f1, f3 = pool.mean("no_feedback_p1", metric, phase), pool.mean("no_feedback_t3", metric, phase)
                 nd = pool.mean("no_dual_coordinate", metric, phase)
                 worst_fb = None if f1 is None or f3 is None else max(f1, f3)
-                holds = None if None in (r, worst_fb, nd) else nd > worst_fb > r
+                holds = None if None in (r, worst_fb, nd) else bool(_lower(worst_fb, nd) and _lower(r, worst_fb))
                 claims.append(_claim(f"ablation order `no_dual_coordinate` > `no_feedback_*` > `robustcap`, {metric} "
                                      f"where {phase}", holds,
                                      f"{_fmt(nd)} > max({_fmt(f1)}, {_fmt(f3)}) > {_fmt(r)}"))
@@ -321,7 +341,7 @@ def render(parts: dict, args) -> str:
                                  f"{s['rss_first_minute_mb']} -> {s['rss_last_minute_mb']} MB"))
     lines += ["## The comparisons of issue 9", "",
               f"A comparison \"A beats B\" holds when A's figure is lower than B's by more than {100 * MARGIN:.0f} %.", "",
-              "| claim | figures | |", "|---|---|---|", *claims, ""]
+              "| claim | figures | |", "|---|---|---|", *claims, "", WHY_NOT, ""]
 
     def section(title: str, part: dict | None, note: str, metrics=("mpjpe_mm", "te_cm", "pa_mpjpe_mm")):
         if not part:
