@@ -337,7 +337,7 @@ def render(parts: dict, args) -> str:
         if s:
             ok = s["nonfinite_outputs"] == 0 and s["rss_growth_after_first_minute_mb"] < 50
             claims.append(_claim(f"a {s['minutes']:g}-minute stream: finite, bounded state, flat memory", ok,
-                                 f"{s['nonfinite_outputs']} non-finite, max |c| {s['max_abs_c']}, RSS "
+                                 f"{s['nonfinite_outputs']} non-finite, largest LSTM cell value {s['max_abs_c']} (first minute {s['max_abs_c_first_minute']}), RSS "
                                  f"{s['rss_first_minute_mb']} -> {s['rss_last_minute_mb']} MB"))
     lines += ["## The comparisons of issue 9", "",
               f"A comparison \"A beats B\" holds when A's figure is lower than B's by more than {100 * MARGIN:.0f} %.", "",
