@@ -386,7 +386,7 @@ class _RayStartError(Exception):
 
 
 def _ray_map(fn: Callable, items: Sequence[tuple], workers: int | None, address: str | None, bar) -> list:
-    from sim.datasets.build import WORKER_ENV, _start_ray
+    from sim.datasets.build import WORKER_ENV, start_ray
 
     ray_tmp = None
     old_tmp = os.environ.get("RAY_TMPDIR")
@@ -395,7 +395,7 @@ def _ray_map(fn: Callable, items: Sequence[tuple], workers: int | None, address:
         os.environ["RAY_TMPDIR"] = ray_tmp
     try:
         try:
-            ray, started = _start_ray(workers, address)
+            ray, started = start_ray(workers, address)
         except Exception as exc:  # noqa: BLE001 - whatever stops Ray from starting
             raise _RayStartError(error_text(exc)) from exc
         try:

@@ -569,6 +569,3 @@ def _dist_mean(dist) -> float:
     if dist.kind == "choice":
         return sum(float(v) * float(w) for v, w in zip(dist.values, dist.weights)) / sum(map(float, dist.weights))
     return sum(map(float, dist.values)) / len(dist.values)
-
-
-_start_ray = start_ray  # the earlier private name, still imported by scenarios.suite
