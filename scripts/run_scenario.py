@@ -30,18 +30,11 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from sim.cli_args import whole_number  # noqa: E402
+from sim.cli_args import OneLineParser, whole_number  # noqa: E402
 from sim.errors import ConfigError, TestbedError  # noqa: E402
 
 EXIT_PASSED, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_CRASHED, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
 DEFAULT_OUT = Path("out/scenarios")
-
-
-class OneLineParser(argparse.ArgumentParser):
-    """argparse whose errors are one line `error: ...` on stderr (exit 2), not the usage block."""
-
-    def error(self, message: str):  # noqa: D401 - argparse's hook
-        self.exit(EXIT_BAD_INPUT, f"error: {message} (see --help)\n")
 
 
 def parse_args(argv: list[str] | None) -> argparse.Namespace:

@@ -33,19 +33,12 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from sim.cli_args import whole_number  # noqa: E402
+from sim.cli_args import OneLineParser, whole_number  # noqa: E402
 from sim.errors import ConfigError, DatasetError, TestbedError  # noqa: E402
 
 EXIT_OK, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 2, 130
 DEFAULT_SPEC, QUICK_SPEC = ROOT / "examples/datasets/default.yaml", ROOT / "examples/datasets/tiny.yaml"
 VARIANT_NAMES = ("robustcap", "vision_only", "no_dual_coordinate")
-
-
-class OneLineParser(argparse.ArgumentParser):
-    """argparse whose errors are one line `error: ...` on stderr (exit 2), not the usage block."""
-
-    def error(self, message: str):  # noqa: D401 - argparse's hook
-        self.exit(EXIT_BAD_INPUT, f"error: {message} (see --help)\n")
 
 
 def parse_args(argv: list[str] | None) -> argparse.Namespace:

@@ -1,4 +1,4 @@
-"""Argument types shared by the command-line scripts."""
+"""Argument types and the parser shared by the command-line scripts."""
 
 from __future__ import annotations
 
@@ -16,3 +16,13 @@ def whole_number(minimum: int):
             raise argparse.ArgumentTypeError(f"{value} must be >= {minimum}")
         return value
     return parse
+
+
+BAD_INPUT_EXIT = 2  # the scripts' exit status for bad input
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """argparse whose errors are one line `error: ...` on stderr (exit 2), not the usage block."""
+
+    def error(self, message: str):  # noqa: D401 - argparse's hook
+        self.exit(BAD_INPUT_EXIT, f"error: {message} (see --help)\n")
