@@ -4,7 +4,7 @@ a side view of the skeletons (depth against height in the camera frame, where a 
 goes wrong first), with a legend, the time and the camera phase.
 
 The camera view is rendered by the session's own machinery (`sim.world.scene.build_scene_cached`,
-`SceneModel.schedule` / `pose_scheduled`, `sim.sensors.visibility.RenderVisibility`, the lens map of
+`sim.capture.session.scene_schedule`, `SceneModel.pose_scheduled`, `sim.sensors.visibility.RenderVisibility`, the lens map of
 `sim.world.camera.PinholeCamera`), from the session spec the recording stores (`meta["spec"]`) and
 its ground-truth poses (`gt_qpos`); skeletons are projected with the same `PinholeCamera.project`
 (intrinsics and distortion). The side view is drawn with cv2 in 2D (no second render: cheap, and
@@ -33,12 +33,12 @@ from scenarios.metrics import CLOCK_TOLERANCE_S
 from scenarios.plots import check_output_path
 from sim.atomic import atomic_path
 from sim.body.skeleton import PARENTS, Skeleton
-from sim.capture.faults import envelope
+from sim.capture.session import scene_schedule
 from sim.capture.spec import SessionSpec
 from sim.errors import ConfigError
 from sim.sensors.labels import PHASES
 from sim.sensors.visibility import RenderVisibility
-from sim.world.scene import MovingPanel, SceneModel, build_scene, build_scene_cached
+from sim.world.scene import build_scene, build_scene_cached
 
 FOURCC = "mp4v"  # what this OpenCV (opencv-python-headless, no H.264 encoder) writes into .mp4
 BONES = np.array([(PARENTS[j], j) for j in range(1, len(PARENTS))])  # (23, 2) parent, child
@@ -83,30 +83,6 @@ def _session_spec(recording) -> SessionSpec:
     return spec
 
 
-def _scene_schedule(sm: SceneModel, spec: SessionSpec, exposure_s: np.ndarray, imu_time_s: np.ndarray,
-                    pelvis_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Panel positions and light levels at each exposure, as `sim.capture.session._camera` sets
-    them: the panels' and lights' own schedules with the `occluder` faults sliding panels to their
-    end and the `light` faults dimming every light, each by its fault envelope (events read on
-    the IMU clock)."""
-    panels = [o for o in spec.scene.occluders if isinstance(o, MovingPanel)]
-    light_scale = np.ones(len(exposure_s))
-    panel_shift: dict[int, np.ndarray] = {}
-    for fault in spec.faults:
-        if fault.kind == "light":
-            u = envelope(fault, exposure_s, imu_time_s, pelvis_m, fault.params.get("fade_s", 0.5))
-            light_scale = np.minimum(light_scale, 1 - u * (1 - fault.params["level"]))
-        elif fault.kind == "occluder":
-            u = envelope(fault, exposure_s, imu_time_s, pelvis_m, fault.params.get("slide_s", 0.5))
-            p = fault.params["panel"]
-            panel_shift[p] = np.maximum(panel_shift.get(p, 0.0), u)
-    panel_at = {}
-    for p, u in panel_shift.items():
-        scheduled = panels[p].position_at(exposure_s)
-        panel_at[p] = scheduled + u[:, None] * (np.asarray(panels[p].end_m) - scheduled)
-    return sm.schedule(exposure_s, panel_at, light_scale)
-
-
 class CameraView:
     """The recording's camera view rendered again off-screen, one image per exposure, without any
     overlay: `with CameraView(rec) as view: rgb = view.render(i)`. The body is posed from the
@@ -121,7 +97,7 @@ class CameraView:
         self.steps = exposure_steps(imu_time_s, self.cam_time_s)
         self._qpos = recording["gt_qpos"]
         self.sm = build_scene_cached(spec.scene, Skeleton(spec.body), build_scene)
-        self._mocap, self._lights = _scene_schedule(self.sm, spec, self.cam_time_s, imu_time_s,
+        self._mocap, self._lights = scene_schedule(self.sm, spec.faults, self.cam_time_s, imu_time_s,
                                                     np.asarray(recording["gt_root_pos_m"], float))
         self._data = mujoco.MjData(self.sm.model)
         self._renderer: RenderVisibility | None = RenderVisibility(self.sm, self.camera)

@@ -312,8 +312,6 @@ def _camera(sm: SceneModel, camera: PinholeCamera, motion: Motion, ideal: dict, 
     valid = np.ones(F, bool)
     forced_loss = np.zeros(F, bool)
     dropped = np.zeros(F, bool)  # frame_drops: missing frames; the detector's tracker is not reset
-    light_scale = np.ones(F)
-    panel_shift = {}
     for k, fault in enumerate(setup.faults):
         on = active[:, k]
         if fault.kind == "camera_off":
@@ -323,21 +321,9 @@ def _camera(sm: SceneModel, camera: PinholeCamera, motion: Motion, ideal: dict, 
             valid &= ~dropped
         elif fault.kind == "detection_loss":
             forced_loss |= on
-        elif fault.kind == "light":  # fades down and back up, inside the fault's window
-            u = envelope(fault, exposure, t_imu, ideal["gt_root_pos_m"], fault.params.get("fade_s", 0.5))
-            light_scale = np.minimum(light_scale, 1 - u * (1 - fault.params["level"]))
-        elif fault.kind == "occluder":  # slides in from its scheduled place and back, inside the window
-            u = envelope(fault, exposure, t_imu, ideal["gt_root_pos_m"], fault.params.get("slide_s", 0.5))
-            p = fault.params["panel"]
-            panel_shift[p] = np.maximum(panel_shift.get(p, 0.0), u)
     h = sm.humanoid
     data = mujoco.MjData(sm.model)
-    panels = [o for o in sm.scene.occluders if isinstance(o, MovingPanel)]
-    panel_at = {}
-    for p, u in panel_shift.items():
-        scheduled = panels[p].position_at(exposure)
-        panel_at[p] = scheduled + u[:, None] * (np.asarray(panels[p].end_m) - scheduled)
-    mocap_pos, light_levels = sm.schedule(exposure, panel_at, light_scale)  # panels and lights, all exposures
+    mocap_pos, light_levels = scene_schedule(sm, setup.faults, exposure, t_imu, ideal["gt_root_pos_m"])
 
     def pose(i: int, qpos: np.ndarray, lights: bool = True) -> None:
         sm.pose_scheduled(data, qpos, mocap_pos[i], light_levels[i] if lights else None)
@@ -389,6 +375,31 @@ def _camera(sm: SceneModel, camera: PinholeCamera, motion: Motion, ideal: dict, 
         "cam_true_px": true_px, "cam_landmark_status": status, "cam_phase": phase, "cam_brightness": bright,
         "cam_swapped": det.swapped & valid,
     }
+
+
+def scene_schedule(sm: SceneModel, faults, exposure_s: np.ndarray, imu_time_s: np.ndarray,
+                   pelvis_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Panel positions and light levels at each exposure: the panels' and lights' own schedules,
+    with each `light` fault dimming every light (fading down and back up inside its window) and each
+    `occluder` fault sliding its panel from its scheduled place to its end and back, by the fault's
+    envelope (events read on the IMU clock). The session and a re-render of it (scenarios.video)
+    both take the scene from here."""
+    light_scale = np.ones(len(exposure_s))
+    panel_shift: dict[int, np.ndarray] = {}
+    for fault in faults:
+        if fault.kind == "light":
+            u = envelope(fault, exposure_s, imu_time_s, pelvis_m, fault.params.get("fade_s", 0.5))
+            light_scale = np.minimum(light_scale, 1 - u * (1 - fault.params["level"]))
+        elif fault.kind == "occluder":
+            u = envelope(fault, exposure_s, imu_time_s, pelvis_m, fault.params.get("slide_s", 0.5))
+            p = fault.params["panel"]
+            panel_shift[p] = np.maximum(panel_shift.get(p, 0.0), u)
+    panels = [o for o in sm.scene.occluders if isinstance(o, MovingPanel)]
+    panel_at = {}
+    for p, u in panel_shift.items():
+        scheduled = panels[p].position_at(exposure_s)
+        panel_at[p] = scheduled + u[:, None] * (np.asarray(panels[p].end_m) - scheduled)
+    return sm.schedule(exposure_s, panel_at, light_scale)
 
 
 def _ray_chunk(sm: SceneModel, camera: PinholeCamera, ray: RayVisibility, shading: RayShading, pose, i0: int,
