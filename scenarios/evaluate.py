@@ -6,7 +6,7 @@ errors and their count (`Pool`), added session by session and divided at the end
 mean, as `scenarios.metrics.score` takes within one session). Sessions come from a dataset spec's
 split (`sim.datasets.sampling.sample_session`: the test splits draw motion seeds and files apart
 from training) or from a session spec with several seeds; one Ray task per session
-(`sim.datasets.build` starts Ray), every estimator run on the same recording through its causal
+(`scenarios.suite.parallel_map`), every estimator run on the same recording through its causal
 stream (`estimator.run_estimator`), scored with `scenarios.metrics` against the truth it never saw.
 """
 
@@ -20,7 +20,7 @@ from typing import Sequence
 
 import numpy as np
 
-from sim.errors import ConfigError
+from sim.errors import ConfigError, TestbedError
 
 POOLED_METRICS = ("mpjpe_mm", "pa_mpjpe_mm", "te_cm", "jitter_mps3")
 
@@ -114,31 +114,16 @@ def _spec_session(session_dict: dict, seed: int, estimators: Sequence[str]) -> d
     return score_recording(simulate_spec(SessionSpec.from_dict(session_dict).with_seed(seed)), estimators).to_dict()
 
 
-def _run(jobs: list[tuple], workers: int | None, progress: str | None) -> Pool:
-    """Pool of the jobs (function, *args), on Ray with `workers` > 1, else in this process."""
-    from tqdm import tqdm
+def _run(fn, items: list[tuple], workers: int | None, progress: str | None) -> Pool:
+    """Pool of fn(*item) over the items: Ray tasks with `workers` > 1 (scenarios.suite.parallel_map),
+    else in this process."""
+    from scenarios.suite import parallel_map
 
     pool = Pool()
-    bar = tqdm(total=len(jobs), desc=progress, unit="session", disable=progress is None)
-    if workers is None or workers <= 1:
-        for fn, *args in jobs:
-            pool.add(Pool.from_dict(fn(*args)))
-            bar.update()
-    else:
-        from sim.datasets.build import start_ray
-
-        ray, started = start_ray(workers, None)
-        try:
-            remotes = {fn: ray.remote(num_cpus=1)(fn) for fn in {job[0] for job in jobs}}
-            pending = [remotes[fn].remote(*args) for fn, *args in jobs]
-            while pending:
-                done, pending = ray.wait(pending, num_returns=1)
-                pool.add(Pool.from_dict(ray.get(done[0])))
-                bar.update()
-        finally:
-            if started:
-                ray.shutdown()
-    bar.close()
+    for out in parallel_map(fn, items, workers=workers or 1, progress=progress is not None, desc=progress or ""):
+        if "sums" not in out:  # a Ray worker that died: parallel_map's error form
+            raise TestbedError(f"evaluation: a worker failed: {out.get('error')}")
+        pool.add(Pool.from_dict(out))
     return pool
 
 
@@ -152,16 +137,14 @@ def evaluate_dataset(spec_path: str | Path, split: str, estimators: Sequence[str
     n = available if count is None else min(int(count), available)
     if n < 1:
         raise ConfigError(f"evaluate_dataset: {spec_path}: split '{split}' has no sessions")
-    jobs = [(_dataset_session, str(spec_path), split, i, tuple(estimators)) for i in range(n)]
-    return _run(jobs, workers, progress)
+    return _run(_dataset_session, [(str(spec_path), split, i, tuple(estimators)) for i in range(n)], workers, progress)
 
 
 def evaluate_spec(session, seeds: Sequence[int], estimators: Sequence[str], workers: int | None = None,
                   progress: str | None = None) -> Pool:
     """Pool over one session spec (a SessionSpec) simulated with each of `seeds`."""
     data = session.to_dict()
-    jobs = [(_spec_session, data, int(s), tuple(estimators)) for s in seeds]
-    return _run(jobs, workers, progress)
+    return _run(_spec_session, [(data, int(s), tuple(estimators)) for s in seeds], workers, progress)
 
 
 def relative_gain(worse: float | None, better: float | None) -> float:

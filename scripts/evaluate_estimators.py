@@ -117,34 +117,18 @@ def _scenario_report(name: str, estimators: tuple[str, ...]) -> dict:
 
 
 def run_scenarios_part(args) -> dict:
-    from tqdm import tqdm
-
     from scenarios import registry
+    from scenarios.suite import parallel_map
 
     names = [n for n in registry.names() if registry.get(n).available()]
     skipped = [n for n in registry.names() if n not in names]
     t0 = time.time()
-    jobs = [(n, ALL_ESTIMATORS) for n in names]
-    out = {}
-    if args.workers <= 1:
-        for n, est in tqdm(jobs, desc="scenarios"):
-            out[n] = _scenario_report(n, est)
-    else:
-        from sim.datasets.build import start_ray
-
-        ray, started = start_ray(args.workers, None)
-        try:
-            remote = ray.remote(num_cpus=1)(_scenario_report)
-            refs = {remote.remote(n, est): n for n, est in jobs}
-            pending = list(refs)
-            with tqdm(total=len(jobs), desc="scenarios") as bar:
-                while pending:
-                    done, pending = ray.wait(pending, num_returns=1)
-                    out[refs[done[0]]] = ray.get(done[0])
-                    bar.update()
-        finally:
-            if started:
-                ray.shutdown()
+    results = parallel_map(_scenario_report, [(n, ALL_ESTIMATORS) for n in names], workers=args.workers,
+                           progress=True, desc="scenarios")
+    failed = [f"{n}: {r.get('error')}" for n, r in zip(names, results) if "report" not in r]
+    if failed:
+        raise TestbedError("scenarios part: " + "; ".join(failed))
+    out = dict(zip(names, results))
     return {"part": "scenarios", "estimators": list(ALL_ESTIMATORS), "skipped": skipped,
             "wall_s": round(time.time() - t0, 1), "scenarios": {n: out[n] for n in names}}
 
