@@ -12,7 +12,6 @@ stream (`estimator.run_estimator`), scored with `scenarios.metrics` against the 
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -145,10 +144,3 @@ def evaluate_spec(session, seeds: Sequence[int], estimators: Sequence[str], work
     """Pool over one session spec (a SessionSpec) simulated with each of `seeds`."""
     data = session.to_dict()
     return _run(_spec_session, [(data, int(s), tuple(estimators)) for s in seeds], workers, progress)
-
-
-def relative_gain(worse: float | None, better: float | None) -> float:
-    """How much lower `better` is than `worse`, as a fraction of `worse` (NaN when either is missing)."""
-    if worse is None or better is None or not worse:
-        return math.nan
-    return (worse - better) / worse
