@@ -124,15 +124,9 @@ def weights_digests() -> dict[str, str]:
 
 
 def _versions() -> dict[str, str | None]:
-    from importlib import metadata
+    from sim.datasets.build import package_versions
 
-    out = {}
-    for name in _PACKAGES:
-        try:
-            out[name] = metadata.version(name)
-        except metadata.PackageNotFoundError:
-            out[name] = None
-    return out
+    return package_versions(_PACKAGES)
 
 
 def summarize(result) -> dict:

@@ -249,16 +249,22 @@ def _git_commit() -> str | None:
         return None
 
 
-def created_by(command: list[str] | None = None) -> dict:
-    """Package versions, the repository commit (None when unknown) and the command line."""
+def package_versions(names) -> dict[str, str | None]:
+    """The installed version of each package (None where it is not installed)."""
     from importlib import metadata
 
     versions = {}
-    for name in RECORDED_PACKAGES:
+    for name in names:
         try:
             versions[name] = metadata.version(name)
         except metadata.PackageNotFoundError:
             versions[name] = None
+    return versions
+
+
+def created_by(command: list[str] | None = None) -> dict:
+    """Package versions, the repository commit (None when unknown) and the command line."""
+    versions = package_versions(RECORDED_PACKAGES)
     return {"package_versions": versions, "python": sys.version.split()[0], "commit": _git_commit(),
             "command": list(sys.argv if command is None else command)}
 
