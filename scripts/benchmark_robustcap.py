@@ -18,7 +18,7 @@ import torch
 
 from estimator.robustcap.config import NETWORKS, RobustCapConfig
 from estimator.robustcap.features import windows_from_recording
-from estimator.robustcap.networks import SHAPES, RobustCapNetworks
+from estimator.robustcap.networks import RobustCapNetworks, network_shapes
 from estimator.robustcap.training import Trainer
 from sim.capture.session import simulate
 from sim.capture.spec import MotionSpec, SessionSpec
@@ -30,7 +30,7 @@ def step_times_ms(model: RobustCapNetworks, frames: int = 300) -> dict[str, floa
     with torch.inference_mode():
         for name in NETWORKS:
             net = model.nets[name].eval()
-            n_in, _, n_init = SHAPES[name]
+            n_in, _, n_init = network_shapes(model.config)[name]
             state = net.initial_state(1, torch.zeros(1, n_init))
             x = torch.randn(1, n_in)
             for _ in range(20):

@@ -4,6 +4,8 @@
     python scripts/train.py                                   # data/default (made first if missing), default config
     python scripts/train.py --variant vision_only --out estimator/weights/vision_only.pt
     python scripts/train.py --quick --dataset /tmp/tiny --out /tmp/w.pt    # tiny dataset + tiny networks, seconds
+    python scripts/train.py --finetune estimator/weights/robustcap.pt --networks t3 --steps 1500
+                                                              # T3 alone again, on top of trained weights
 
 The dataset folder is made first (sim.datasets.build.make_dataset with --spec, on Ray) when it has
 no complete manifest. Training reads the train split as a seeded stream of windows
@@ -47,7 +49,9 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
                    help="dataset folder (default data/default; --quick: data/tiny); made from --spec when incomplete")
     p.add_argument("--spec", type=Path, default=None,
                    help="dataset spec to make it from (default examples/datasets/default.yaml; --quick: tiny.yaml)")
-    p.add_argument("--config", default=None, help="default, quick, or a JSON file of RobustCapConfig settings")
+    p.add_argument("--config", default=None,
+                   help="default, quick, or a JSON file of RobustCapConfig settings (with --finetune: the "
+                        "settings to change in the checkpoint's configuration)")
     p.add_argument("--variant", default="robustcap", choices=VARIANT_NAMES)
     p.add_argument("--out", type=Path, default=None,
                    help="weights file NAME.pt (NAME.json beside it; default estimator/weights/VARIANT.pt, "
@@ -61,6 +65,11 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
                    help="windows of the fixed validation subset (default 256; --quick: 32)")
     p.add_argument("--time-limit-s", type=float, default=None,
                    help="stop training after this many seconds (validated and saved as at the end)")
+    p.add_argument("--finetune", type=Path, default=None,
+                   help="start from this checkpoint (its configuration and weights; --variant must match) "
+                        "and train only --networks; the output defaults to the same file")
+    p.add_argument("--networks", default=None,
+                   help="comma-separated networks to train (p1,p2,p3,t1,t2,t3; default all; with --finetune)")
     p.add_argument("--quick", action="store_true", help="tiny dataset (tiny.yaml) and tiny networks: seconds")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     args = p.parse_args(argv)
@@ -70,10 +79,23 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
         p.error(f"--config {args.config}: no such file (give default, quick or a .json file of RobustCapConfig settings)")
     if args.time_limit_s is not None and not (math.isfinite(args.time_limit_s) and args.time_limit_s > 0):
         p.error(f"--time-limit-s {args.time_limit_s}: give a number of seconds > 0")
+    if args.networks is not None:
+        from estimator.robustcap.config import NETWORKS
+        names = tuple(n.strip() for n in args.networks.split(",") if n.strip())
+        bad = [n for n in names if n not in NETWORKS]
+        if bad or not names:
+            p.error(f"--networks {args.networks}: give some of {','.join(NETWORKS)} (comma-separated)")
+        if args.finetune is None:
+            p.error("--networks: only with --finetune (a first training trains every network)")
+        args.networks = names
+    if args.finetune is not None and args.config is not None and not args.config.endswith(".json"):
+        p.error("--config with --finetune: give a .json file of the settings to change in the checkpoint's configuration")
+    if args.finetune is not None and not args.finetune.is_file():
+        p.error(f"--finetune {args.finetune}: no such file")
     args.spec_given = args.spec is not None
     args.spec = args.spec or (QUICK_SPEC if args.quick else DEFAULT_SPEC)
     args.dataset = args.dataset or ROOT / ("data/tiny" if args.quick else "data/default")
-    args.out = args.out or ROOT / ("data/quick" if args.quick else "estimator/weights") / f"{args.variant}.pt"
+    args.out = args.out or args.finetune or ROOT / ("data/quick" if args.quick else "estimator/weights") / f"{args.variant}.pt"
     args.workers = args.workers or (1 if args.quick else 2)
     args.val_windows = args.val_windows or (32 if args.quick else 256)
     return args
@@ -82,6 +104,13 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
 def load_config(args):
     from estimator.robustcap.config import RobustCapConfig
 
+    if args.finetune is not None:
+        model, _ = load_base(args)
+        changes = {} if args.config is None else json.loads(Path(args.config).read_text(encoding="utf-8"))
+        if not isinstance(changes, dict):
+            raise ConfigError(f"--config {args.config}: expected an object of RobustCapConfig settings")
+        cfg = RobustCapConfig.from_dict({**model.config.to_dict(), **changes}, f"--config {args.config}")
+        return dataclasses.replace(cfg, seed=args.seed, train_steps=args.steps or cfg.train_steps)
     name = args.config or ("quick" if args.quick else "default")
     if name == "default":
         cfg = RobustCapConfig.default()
@@ -93,6 +122,44 @@ def load_config(args):
         raise ConfigError(f"--config {name}: give default, quick or a .json file of RobustCapConfig settings")
     cfg = dataclasses.replace(cfg, seed=args.seed, train_steps=args.steps or cfg.train_steps)
     return cfg.with_variant(args.variant)
+
+
+def load_base(args):
+    """The --finetune checkpoint's (networks, manifest), checked against --variant."""
+    from estimator.robustcap.training import load_checkpoint
+
+    model, manifest = load_checkpoint(args.finetune)
+    if model.config.variant != args.variant:
+        raise ConfigError(f"--finetune {args.finetune}: weights of variant {model.config.variant!r}, "
+                          f"not --variant {args.variant}")
+    return model, manifest
+
+
+def carry_over(base, config, trained: tuple[str, ...]):
+    """Networks of `config` with the weights of `base`; a network to be trained whose shape differs
+    under `config` (e.g. T3 with t3_geometry) starts fresh (its names are returned), and an untrained
+    one must keep its shape."""
+    import torch
+
+    from estimator.robustcap.networks import RobustCapNetworks
+
+    torch.manual_seed(config.seed)
+    model, fresh = RobustCapNetworks(config), []
+    for name, net in model.nets.items():
+        state = base.nets[name].state_dict()
+        if all(state[k].shape == v.shape for k, v in net.state_dict().items()):
+            net.load_state_dict(state)
+        elif name in trained:
+            fresh.append(name)
+        else:
+            raise ConfigError(f"the configuration change reshapes network {name}, which is not in --networks")
+    return model, fresh
+
+
+def base_record(args, manifest: dict) -> dict:
+    """What the output says of the checkpoint it was fine-tuned from."""
+    return {"file": str(args.finetune), "sha256": sha256_file(args.finetune),
+            **{k: manifest.get(k) for k in ("command", "steps_done", "best_val", "created_by", "finetuned_from")}}
 
 
 def ensure_dataset(args):
@@ -189,7 +256,7 @@ def train(args) -> dict:
     from tqdm import tqdm
 
     from estimator.robustcap.data import training_batches, validation_batches
-    from estimator.robustcap.training import LOSS_NAMES, Trainer, net_losses, training_manifest
+    from estimator.robustcap.training import Trainer, net_losses, training_manifest
 
     start = time.perf_counter()
     torch.set_num_threads(args.threads)
@@ -200,16 +267,23 @@ def train(args) -> dict:
     data_start = time.perf_counter()
     batches = training_batches(args.dataset, "train", cfg, seed=args.seed)
     val = validation_batches(args.dataset, cfg, args.val_windows)
-    trainer = Trainer(cfg)
+    from estimator.robustcap.config import NETWORKS
+    base_model, finetuned_from = None, None
+    if args.finetune is not None:
+        base_model, base_manifest = load_base(args)
+        base_model, fresh = carry_over(base_model, cfg, args.networks or NETWORKS)
+        finetuned_from = dict(base_record(args, base_manifest), fresh_networks=fresh)
+    trainer = Trainer(cfg, model=base_model, networks=args.networks or NETWORKS)
     from sim.datasets.build import created_by
 
     who = created_by([sys.executable, *sys.argv])  # at the start: the commit the run was made from
     base = dict(variant=args.variant, seeds={"seed": args.seed, "config_seed": cfg.seed, "reader_seed": args.seed},
                 threads=args.threads, licences=licences, validation={"split": "val", "windows": sum(
-                    len(b["time_s"]) for b in val)}, steps_planned=cfg.train_steps)
+                    len(b["time_s"]) for b in val)}, steps_planned=cfg.train_steps,
+                networks_trained=list(trainer.networks), finetuned_from=finetuned_from)
     dataset_info = dataset_record(args, dataset)
     log: list[dict] = []
-    acc, n, frames = dict.fromkeys(LOSS_NAMES, 0.0), 0, 0
+    acc, n, frames = {}, 0, 0
     train_start = time.perf_counter()
     stopped = None
     bar = tqdm(total=cfg.train_steps, disable=args.quiet, unit="step", dynamic_ncols=True, file=sys.stderr)
@@ -219,7 +293,7 @@ def train(args) -> dict:
             loss = trainer.train_step(window)
             frames += int(window["time_s"].numel())
             for k, v in loss.items():
-                acc[k] += v
+                acc[k] = acc.get(k, 0.0) + v
             n += 1
             bar.update(1)
             bar.set_postfix({k: f"{v:.3g}" for k, v in net_losses(loss).items()}, refresh=False)
@@ -231,7 +305,7 @@ def train(args) -> dict:
                          "improved": trainer.keep_best(v), "elapsed_s": round(elapsed, 2),
                          "frames_per_s": round(frames / max(elapsed, 1e-9), 1)}
                 log.append(entry)
-                acc, n = dict.fromkeys(LOSS_NAMES, 0.0), 0
+                acc, n = {}, 0
                 bar.write(f"step {step} ({elapsed:.0f} s, {entry['frames_per_s']:.0f} frames/s): "
                           + "train " + " ".join(f"{k} {x:.4g}" for k, x in net_losses(entry["train"]).items())
                           + " | val " + " ".join(f"{k} {x:.4g}" for k, x in net_losses(v).items()), file=sys.stderr)

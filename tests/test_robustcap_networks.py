@@ -17,7 +17,7 @@ import torch
 
 from estimator.robustcap import features as F
 from estimator.robustcap.config import NETWORKS, RobustCapConfig
-from estimator.robustcap.networks import (SHAPES, RobustCapNetworks, camera_to_root, fuse_joints, fusion_weight,
+from estimator.robustcap.networks import (SHAPES, RobustCapNetworks, network_shapes, camera_to_root, fuse_joints, fusion_weight,
                                           root_to_camera, supporting_foot_velocity, translation_filter)
 from estimator.robustcap.targets import fk_positions, window_targets
 from estimator.rotations import quat_wxyz_to_matrix, sixd_to_matrix
@@ -235,7 +235,7 @@ def test_network_shapes_and_streaming_equals_sequence(batch):
     B, W = 3, 20
     g = torch.Generator().manual_seed(1)
     for name in NETWORKS:
-        n_in, n_out, n_init = SHAPES[name]
+        n_in, n_out, n_init = network_shapes(cfg)[name]
         net = model.nets[name]
         x = torch.randn(B, W, n_in, generator=g)
         init = torch.randn(B, n_init, generator=g)
@@ -337,7 +337,7 @@ def test_best_validation_weights_and_checkpoint_round_trip(tmp_path, windows):
     loaded, manifest = load_checkpoint(path)
     assert manifest["note"] == "test" and loaded.config == model.config
     b = _batch(windows[:2])
-    x = F.window_inputs(b)
+    x = F.window_inputs(b, t3_geometry=model.config.t3_geometry)
     with torch.no_grad():
         for name, inp in (("p1", x["x_r"]), ("p2", x["p2_in"]), ("t3", x["t3_in"])):
             assert torch.equal(model.nets[name](inp), loaded.nets[name](inp))

@@ -4,6 +4,7 @@ giving the same weights in another process, a variant, and bad arguments refused
 
 from __future__ import annotations
 
+import hashlib
 import importlib.util
 import json
 import math
@@ -65,7 +66,7 @@ def test_quick_run_writes_weights_and_manifest(trained):
     from estimator.robustcap.data import validation_batches
 
     batch = validation_batches(tmp / "tiny", model.config, max_windows=2)[0]
-    x = window_inputs(batch)
+    x = window_inputs(batch, t3_geometry=model.config.t3_geometry)
     with torch.no_grad():
         out = model.p1(x["x_r"]), model.p2(x["p2_in"]), model.t3(x["t3_in"])
     assert all(torch.isfinite(o).all() for o in out)
@@ -101,8 +102,34 @@ def test_same_seed_gives_the_same_weights_and_a_variant_trains(trained, capsys):
     assert '"variant": "vision_only"' in capsys.readouterr().out  # the summary on stdout
 
 
+def test_finetune_trains_only_the_named_networks_and_records_its_base(trained, tmp_path):
+    """--finetune W --networks t3 with a configuration change that reshapes T3 (t3_geometry off ->
+    on): T3 starts fresh and trains, the other five networks keep W's weights bit for bit, and the
+    manifest names the base file, its checksum and its command."""
+    tmp, _ = trained
+    base_cfg = tmp_path / "no_geometry.json"
+    base_cfg.write_text(json.dumps({**json.loads((tmp / "w.json").read_text())["config"], "t3_geometry": False}))
+    assert train_in_process("--quick", "--dataset", str(tmp / "tiny"), "--config", str(base_cfg), "--out",
+                            str(tmp_path / "base.pt"), "--steps", "3", "--quiet") == 0
+    geometry = tmp_path / "geometry.json"
+    geometry.write_text('{"t3_geometry": true}')
+    assert train_in_process("--dataset", str(tmp / "tiny"), "--finetune", str(tmp_path / "base.pt"), "--networks", "t3",
+                            "--config", str(geometry), "--out", str(tmp_path / "ft.pt"), "--steps", "4", "--quiet") == 0
+    a = torch.load(tmp_path / "base.pt", weights_only=True)["state_dict"]
+    b = torch.load(tmp_path / "ft.pt", weights_only=True)["state_dict"]
+    assert all(torch.equal(a[k], b[k]) for k in a if not k.startswith("nets.t3."))
+    assert b["nets.t3.inp.weight"].shape[1] == a["nets.t3.inp.weight"].shape[1] + 4  # the 4 geometry inputs
+    info = json.loads((tmp_path / "ft.json").read_text())
+    assert info["networks_trained"] == ["t3"] and set(info["best_val"]) == {"t3"}
+    assert info["config"]["t3_geometry"] is True and info["finetuned_from"]["fresh_networks"] == ["t3"]
+    assert info["finetuned_from"]["sha256"] == hashlib.sha256((tmp_path / "base.pt").read_bytes()).hexdigest()
+    assert info["finetuned_from"]["command"] == json.loads((tmp_path / "base.json").read_text())["command"]
+
+
 @pytest.mark.parametrize("args, message", [
     (["--steps", "0"], "--steps"),
+    (["--networks", "t3"], "--finetune"),
+    (["--finetune", "nosuch.pt"], "nosuch.pt"),
     (["--variant", "imu_only"], "--variant"),
     (["--out", "w.npz"], ".pt"),
     (["--config", "nosuch.json", "--quick"], "nosuch.json"),

@@ -57,6 +57,9 @@ class RobustCapConfig:
     fk_weight: float = 100.0        # ... + 100 * FK-position MSE (FACTS.md section 1)
     occlusion_prob: float = 0.3     # per window and segment: zero the segment's keypoints (authors' masking)
     p3_on_predictions: bool = True  # P3 learns from the fused P1/P2 joints it will see, not the truth
+    # T3 (False: as in checkpoints made before these existed; default() and quick() set both)
+    t3_from_rest: bool = False      # training starts T3 from the rest position or a perturbed truth (training.py)
+    t3_geometry: bool = False       # T3 also gets the torso's weak-perspective position (features.keypoint_geometry)
     # ablations (VARIANTS), read alike by training and by the online estimator
     dual_coordinate: bool = True    # False: P1, T1, T2 and P3 take x_c for x_r; P1 and the fused joints in the camera frame
     visual_uses_imu: bool = True    # False: P2 and T3 get zeros for x_c, P3 zeros for x_r; P3 takes P2's camera-frame joints
@@ -90,14 +93,15 @@ class RobustCapConfig:
 
     @staticmethod
     def default() -> "RobustCapConfig":
-        return RobustCapConfig()
+        return RobustCapConfig(t3_from_rest=True, t3_geometry=True)
 
     @staticmethod
     def quick() -> "RobustCapConfig":
         """Tiny networks for tests and `--quick` runs (seconds)."""
         return RobustCapConfig(p1_hidden=32, p2_hidden=32, p3_hidden=32, t1_hidden=16, t2_hidden=16,
                                t3_hidden=24, init_hidden=32, dropout=0.0, window_frames=60, batch_size=8,
-                               train_steps=50, val_every=25, learning_rate=3e-3)
+                               train_steps=50, val_every=25, learning_rate=3e-3, t3_from_rest=True,
+                               t3_geometry=True)
 
     def hidden(self, net: str) -> int:
         return getattr(self, f"{net}_hidden")

@@ -44,6 +44,7 @@ from sim.sensors.labels import FACE
 
 LEAVES = [i for i in range(NUM_IMUS) if i != ROOT_IMU_INDEX]
 HIPS = [LANDMARK_NAMES.index("left_hip"), LANDMARK_NAMES.index("right_hip")]
+SHOULDERS = [LANDMARK_NAMES.index("left_shoulder"), LANDMARK_NAMES.index("right_shoulder")]
 IMU_FEATURES = NUM_IMUS * 12  # 72
 KEYPOINT_FEATURES = NUM_LANDMARKS * 3  # 33 x 2 on the Z=1 plane + 33 confidences
 
@@ -216,7 +217,7 @@ class KeypointHold:
 
 
 def window_inputs(window: dict[str, torch.Tensor], accel_scale_mps2: float = 30.0,
-                  keypoint_hold_s: float = 0.1) -> dict[str, torch.Tensor]:
+                  keypoint_hold_s: float = 0.1, t3_geometry: bool = False) -> dict[str, torch.Tensor]:
     """All network inputs of a batch of windows (B, W, ...): x_r, x_c, root_rot, kp_z1, kp_rel, conf,
     sigma, and the assembled P2 / T3 inputs (x_c, keypoints, confidences: 171 values)."""
     t = window["time_s"]
@@ -230,16 +231,58 @@ def window_inputs(window: dict[str, torch.Tensor], accel_scale_mps2: float = 30.
                            window["cam_confidence"].double(), window["K"].double(),
                            window["distortion"].double(), hold_frames(rate_hz, keypoint_hold_s))
     out = {k: v.float() for k, v in {**imu, **kp}.items()}
-    return {**out, **assemble_vision(out["x_c"], out["kp_rel"], out["kp_z1"], out["conf"])}
+    return {**out, **assemble_vision(out["x_c"], out["kp_rel"], out["kp_z1"], out["conf"], t3_geometry)}
+
+
+def _rest_torso_m() -> float:
+    """Mid-shoulder to mid-hip landmark distance (m) of the mean skeleton at rest."""
+    from sim.body.anatomy import landmark_sites
+    from sim.body.skeleton import JOINT_INDEX, Skeleton
+
+    skel = Skeleton()
+    rest = skel.rest_joint_positions()
+    pos = np.stack([rest[JOINT_INDEX[s.body]] + np.asarray(s.pos, float) for s in landmark_sites(skel)])  # BlazePose order
+    return float(np.linalg.norm(pos[SHOULDERS].mean(axis=0) - pos[HIPS].mean(axis=0)))
+
+
+TORSO_M = _rest_torso_m()
+GEOMETRY_FEATURES = 4           # keypoint_geometry: [ok, depth, x, y] / 10 m
+GEOMETRY_MIN_CONFIDENCE = 0.3   # all four torso landmarks at least this confident, else the features are 0
+GEOMETRY_DEPTH_M = (0.5, 20.0)  # the weak-perspective depth is clipped to this range
+
+
+def keypoint_geometry(kp_z1: torch.Tensor, conf: torch.Tensor) -> torch.Tensor:
+    """(..., 4) weak-perspective position of the torso from (..., 33, 2) Z=1 keypoints and (..., 33)
+    confidences: [ok, Z, X, Y] with Z = TORSO_M / (mid-shoulder to mid-hip distance on the Z=1
+    plane) and (X, Y) = the mid-hip keypoint times Z, in units of 10 m; all 0 unless the shoulders
+    and hips are seen (GEOMETRY_MIN_CONFIDENCE). T3 alone learns depth from the raw keypoints poorly
+    (a division by the body's image size); given this estimate it only has to correct it for the
+    subject's proportions and posture (docs/ESTIMATORS.md, T3)."""
+    hip = kp_z1[..., HIPS, :].mean(dim=-2)
+    torso = (kp_z1[..., SHOULDERS, :].mean(dim=-2) - hip).norm(dim=-1)
+    ok = (conf[..., HIPS + SHOULDERS].min(dim=-1).values >= GEOMETRY_MIN_CONFIDENCE) & (torso > 0)
+    z = (TORSO_M / torso.clamp(min=1e-6)).clamp(*GEOMETRY_DEPTH_M)
+    out = torch.stack([torch.ones_like(z), z, hip[..., 0] * z, hip[..., 1] * z], dim=-1) / torch.tensor([1.0, 10, 10, 10])
+    return out * ok[..., None]
+
+
+def t3_input(x_c: torch.Tensor, kp_z1: torch.Tensor, conf: torch.Tensor, geometry: bool) -> torch.Tensor:
+    """T3's input [x_c, Z=1 keypoints, confidences] (171), plus keypoint_geometry (4) with `geometry`
+    (RobustCapConfig.t3_geometry)."""
+    lead = conf.shape[:-1]
+    parts = [x_c, kp_z1.reshape(*lead, -1), conf]
+    if geometry:
+        parts.append(keypoint_geometry(kp_z1, conf).to(x_c.dtype))
+    return torch.cat(parts, dim=-1)
 
 
 def assemble_vision(x_c: torch.Tensor, kp_rel: torch.Tensor, kp_z1: torch.Tensor,
-                    conf: torch.Tensor) -> dict[str, torch.Tensor]:
-    """P2's input [x_c, root-normalised keypoints, confidences] and T3's [x_c, Z=1 keypoints,
-    confidences] (the T3 feedback replaces its keypoints by projections of the fused pose)."""
+                    conf: torch.Tensor, t3_geometry: bool = False) -> dict[str, torch.Tensor]:
+    """P2's input [x_c, root-normalised keypoints, confidences] and T3's (t3_input; the T3 feedback
+    replaces its keypoints by projections of the fused pose)."""
     lead = conf.shape[:-1]
     return {"p2_in": torch.cat([x_c, kp_rel.reshape(*lead, -1), conf], dim=-1),
-            "t3_in": torch.cat([x_c, kp_z1.reshape(*lead, -1), conf], dim=-1)}
+            "t3_in": t3_input(x_c, kp_z1, conf, t3_geometry)}
 
 
 def variant_imu_inputs(x_r: torch.Tensor, x_c: torch.Tensor, dual_coordinate: bool = True,

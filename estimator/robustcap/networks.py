@@ -8,8 +8,8 @@ maps a pose to the LSTM's initial (h, c).
 - P3: [fused joints (69), x_r (72)] -> 24 rotations in 6D (144); init from the root-frame joints.
 - T1: x_r -> foot contact logits (2); T2: x_r -> root velocity in the root frame (3, m/s); both
   init from the root-frame joints.
-- T3: [x_c, Z=1 keypoints, confidences] (171) -> pelvis position in the camera frame (3, m); init
-  from that position.
+- T3: [x_c, Z=1 keypoints, confidences] (171; + the torso's weak-perspective position, 4, with
+  `t3_geometry`) -> pelvis position in the camera frame (3, m); init from that position.
 `forward` runs a whole sequence (training), `step` one frame carrying the state (streaming): the
 same numbers. Fusion, supporting-foot velocity and the translation filter are plain functions.
 """
@@ -20,7 +20,7 @@ import torch
 from torch import nn
 
 from estimator.robustcap.config import NETWORKS, RobustCapConfig
-from estimator.robustcap.features import IMU_FEATURES, KEYPOINT_FEATURES
+from estimator.robustcap.features import GEOMETRY_FEATURES, IMU_FEATURES, KEYPOINT_FEATURES
 
 JOINT_FEATURES = 69  # 23 non-root joints x 3
 ROTATION_FEATURES = 24 * 6
@@ -36,10 +36,22 @@ SHAPES: dict[str, tuple[int, int, int]] = {
     "t3": (VISION_FEATURES, 3, 3),
 }
 
+
+def network_shapes(config: RobustCapConfig) -> dict[str, tuple[int, int, int]]:
+    """SHAPES under `config`: T3 takes GEOMETRY_FEATURES more inputs with `t3_geometry`."""
+    shapes = dict(SHAPES)
+    if config.t3_geometry:
+        n_in, n_out, n_init = shapes["t3"]
+        shapes["t3"] = (n_in + GEOMETRY_FEATURES, n_out, n_init)
+    return shapes
+
 # Fusion bounds on sigma (mean keypoint confidence): P1 at or below the low bound, P2 at or above the high one.
 FUSION_LOW, FUSION_HIGH = 0.7, 0.8
 CONTACT_THRESHOLD = 0.7  # T1 probability above which the supporting foot gives the root velocity (TransPose)
 TRANSLATION_GAIN = 0.05  # complementary filter gain per unit sigma
+# Where T3 (and the translation) starts online: a person 5 m in front of the camera, camera frame
+# (training cameras stand 3-8 m away); training starts T3 there too (RobustCapConfig.t3_from_rest).
+REST_POSITION_M = (0.0, 0.0, 5.0)
 
 
 State = tuple[torch.Tensor, torch.Tensor]
@@ -108,7 +120,7 @@ class RobustCapNetworks(nn.Module):
         self.config = config
         self.nets = nn.ModuleDict({
             name: RNN(n_in, n_out, config.hidden(name), config.layers, config.dropout, n_init, config.init_hidden)
-            for name, (n_in, n_out, n_init) in SHAPES.items()})
+            for name, (n_in, n_out, n_init) in network_shapes(config).items()})
 
     def __getattr__(self, name: str):
         if name in NETWORKS:
