@@ -120,9 +120,11 @@ def test_p1_feedback_fires_when_confident_branches_disagree_with_a_cooldown(nets
     assert not torch.equal(states[0], est2.states["p1"][0])
 
 
-def test_one_gauss_newton_step_reduces_every_error():
-    """From a perturbed pose (knee bent backwards, 8 cm off), one step towards true keypoints, joints
-    and IMU orientations: the reprojection and 3D errors shrink, the hyperextension goes."""
+def _perturbed_pose_problem():
+    """A pose facing the camera 4 m away and a perturbed start (every body turned by about 8 deg,
+    the right knee bent backwards, the translation 8.7 cm off), with its true keypoints, joints and
+    IMU bone orientations; `errors(local, t)`: (mean Z=1 reprojection error, mean joint error (m),
+    the right knee's flexion (rad))."""
     rng = np.random.default_rng(0)
     skel = Skeleton()
     opt = PoseOptimizer(skel)
@@ -139,7 +141,6 @@ def test_one_gauss_newton_step_reduces_every_error():
     noisy[1:] = Rotation.from_rotvec(rng.normal(0, 0.08, (23, 3))).as_matrix() @ true_local[1:]
     noisy[JOINT_INDEX["r_knee"]] = quat_to_matrix(np.array([np.cos(-0.1), 0.0, np.sin(-0.1), 0.0]))  # hyperextended
     t0 = t_true + np.array([0.05, 0.05, -0.05])
-    bones = G[opt.imu_body]
 
     def errors(local, t):
         g, p = fk_matrices(local, skel.offsets_m)
@@ -147,14 +148,73 @@ def test_one_gauss_newton_step_reduces_every_error():
         return (np.abs(m[:, :2] / m[:, 2:] - kp).mean(), np.linalg.norm(p + t - joints, axis=-1).mean(),
                 opt.flexion_rad(local)[1])
 
-    before = errors(noisy, t0)
-    res = opt.step(noisy, t0, joints, kp, np.ones(33), bones, np.ones(6, bool))
-    after = errors(res.local_rotmat, res.root_pos_m)
-    # Measured with the module's weights (E_prior 30, a strong pull to the network pose): the backward
-    # knee -0.20 -> -0.13 rad, the 2D and 3D errors to 0.41x and 0.46x, the model energy to 0.35x.
+    return skel, (noisy, t0, joints, kp, np.ones(33), G[opt.imu_body], np.ones(6, bool)), t_true, errors
+
+
+def test_one_gauss_newton_step_reduces_every_error():
+    """Without the translation prior, one step towards true keypoints, joints and IMU orientations
+    shrinks the reprojection and 3D errors and straightens the backward knee."""
+    skel, problem, _, errors = _perturbed_pose_problem()
+    res = PoseOptimizer(skel, translation_weight=0.0).step(*problem)
+    before, after = errors(*problem[:2]), errors(res.local_rotmat, res.root_pos_m)
+    # Measured with E_prior 30 (a strong pull to the network pose): the backward knee -0.20 -> -0.13
+    # rad, the 2D and 3D errors to 0.41x and 0.46x, the model energy to 0.35x.
     assert before[2] < -0.15 and after[2] > 0.8 * before[2]  # the bending prior straightens the backward knee
     assert after[0] < 0.7 * before[0] and after[1] < 0.7 * before[1], (before, after)
     assert res.energy_model < 0.6 * res.energy_before
+
+
+def test_the_translation_prior_leaves_the_filter_a_say_in_depth():
+    """With W_TRANSLATION the step still moves the translation most of the way across the view, but
+    only a part of the way in depth (where the keypoints constrain it weakly), and the pose improves
+    as much as without the prior."""
+    skel, problem, t_true, errors = _perturbed_pose_problem()
+    free = PoseOptimizer(skel, translation_weight=0.0).step(*problem)
+    damped = PoseOptimizer(skel).step(*problem)
+    t0 = problem[1]
+    d_free, d_damped = free.root_pos_m - t0, damped.root_pos_m - t0
+    lateral = np.linalg.norm(d_damped[:2]) / np.linalg.norm(d_free[:2])
+    depth = d_damped[2] / d_free[2]
+    assert 0.8 < lateral < 0.97, lateral  # measured 0.91 (W_TRANSLATION 3)
+    assert 0.1 < depth < 0.4, depth       # measured 0.19
+    assert np.linalg.norm(damped.root_pos_m - t_true) < np.linalg.norm(t0 - t_true)
+    assert errors(damped.local_rotmat, damped.root_pos_m)[2] > 0.8 * errors(*problem[:2])[2]
+
+
+def test_translation_from_keypoints_recovers_a_known_position():
+    """The start's fit (a PnP with the pose given): exact keypoints of a pose 4 m away, started 2 m
+    off in depth and 0.5 m across, give the position back; too few confident landmarks give None."""
+    from estimator.robustcap.optimize import translation_from_keypoints
+
+    skel, (noisy, t0, joints, kp, conf, *_), t_true, _ = _perturbed_pose_problem()
+    opt = PoseOptimizer(skel)
+    true_local = np.tile(np.eye(3), (24, 1, 1))
+    true_local[0] = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, -1.0], [-1.0, 0.0, 0.0]])
+    true_local[JOINT_INDEX["l_knee"]] = quat_to_matrix(np.array([np.cos(0.3), 0.0, np.sin(0.3), 0.0]))
+    G, P = fk_matrices(true_local, skel.offsets_m)
+    rel = P[opt.lm_body] + np.einsum("kij,kj->ki", G[opt.lm_body], opt.lm_pos)
+    t = translation_from_keypoints(rel, kp, conf, t_true + np.array([0.5, 0.0, 2.0]))
+    assert np.abs(t - t_true).max() < 1e-4, t
+    few = np.zeros(33)
+    few[:3] = 1.0
+    assert translation_from_keypoints(rel, kp, few, t_true) is None
+
+
+def test_t3_starts_at_the_first_sight_and_restarts_on_reentry_only_with_its_feedback(nets):
+    """T3 starts from the keypoint fit once, at the first step the person is seen; after 1 s without
+    camera frames it restarts on re-entry when feedback_t3 is on, and not when it is off."""
+    _, xsens = check_sessions()
+    steps = list(xsens.steps)
+    gap = range(60, 120)  # 1 s at 60 Hz: no camera frame arrives
+    steps = [(imu, None if k in gap else frame) for k, (imu, frame) in enumerate(steps)]
+    for feedback, reentries in ((True, 1), (False, 0)):
+        est = make("robustcap", weights=nets["robustcap"]) if feedback else make("no_feedback_t3", weights=nets["robustcap"])
+        out = _run(est, xsens, steps)
+        start = [k for k, e in enumerate(out) if e.diagnostics.extra["t3_start"]]
+        again = [k for k, e in enumerate(out) if e.diagnostics.extra["t3_reentry_restart"]]
+        first_seen = next(k for k, e in enumerate(out) if e.diagnostics.camera_used)
+        assert len(start) == 1 and first_seen <= start[0] < first_seen + 10, (start, first_seen)
+        assert len(again) == reentries and all(120 <= k < 130 for k in again), again
 
 
 def test_weights_errors(tmp_path, monkeypatch, nets):

@@ -57,7 +57,8 @@ class RobustCapConfig:
     fk_weight: float = 100.0        # ... + 100 * FK-position MSE (FACTS.md section 1)
     occlusion_prob: float = 0.3     # per window and segment: zero the segment's keypoints (authors' masking)
     p3_on_predictions: bool = True  # P3 learns from the fused P1/P2 joints it will see, not the truth
-    # T3 (False: as in checkpoints made before these existed; default() and quick() set both)
+    # T3 options, off in the shipped weights: both were tried and left T3 a worse position source than
+    # the optimisation's keypoint fit (docs/ESTIMATORS.md, "T3"); quick() sets them so that tests cover them
     t3_from_rest: bool = False      # training starts T3 from the rest position or a perturbed truth (training.py)
     t3_geometry: bool = False       # T3 also gets the torso's weak-perspective position (features.keypoint_geometry)
     # ablations (VARIANTS), read alike by training and by the online estimator
@@ -93,7 +94,7 @@ class RobustCapConfig:
 
     @staticmethod
     def default() -> "RobustCapConfig":
-        return RobustCapConfig(t3_from_rest=True, t3_geometry=True)
+        return RobustCapConfig()
 
     @staticmethod
     def quick() -> "RobustCapConfig":

@@ -14,19 +14,32 @@ complementary translation filter, then one Gauss-Newton step of the optimisation
 Decisions (the paper and the authors' code leave them open):
 - Initial LSTM states: from the skeleton's rest pose (the T-pose of a rig's calibration: what a rig
   knows at start) through the init networks, turned by the first pelvis orientation where a network
-  works in the camera frame; T3 from a person REST_DEPTH_M in front of the camera. Training starts
-  them from each window's first TRUE pose, which a rig does not have; the first second of a stream
-  therefore carries a start-up transient.
+  works in the camera frame. Training starts them from each window's first TRUE pose, which a rig
+  does not have; the first second of a stream carries a start-up transient.
+- Translation start: a rig does not know where the person stands. Until the person is first seen
+  (START_MIN_LANDMARKS landmarks of confidence >= START_MIN_CONFIDENCE) the translation is
+  REST_POSITION_M (5 m in front of the camera) moved by the velocity; at that step the landmarks of
+  this step's pose are fitted to those keypoints (optimize.translation_from_keypoints, a PnP with
+  the pose given) and T3 is started from that position through its init network, once per stream.
 - P1 feedback (`feedback_p1`): P1's state is re-initialised from P2's joints (turned into P1's frame)
   through P1's init network when vision has been confident (sigma >= P1_FEEDBACK_SIGMA) for
   P1_FEEDBACK_FRAMES consecutive IMU steps AND the two branches disagree (mean joint distance over
   the 23 joints > P1_FEEDBACK_DISAGREEMENT_M), at most once per P1_FEEDBACK_COOLDOWN_S.
-- T3 feedback (`feedback_t3`): while sigma < 0.7, T3 is fed the 33 landmarks of this step's pose
-  (P3's rotations, the predicted translation t_{k-1} + v dt) projected on the Z=1 plane, with the
-  confidences the detector gave each landmark while the person was last seen confidently (a running
-  mean over steps with sigma >= 0.8; SYNTH_CONFIDENCE before any), 0 (and the point 0) for landmarks
-  that project outside the image (a detector sees none there: out of view is not occlusion), so
-  that its hidden state keeps following the person while unseen and re-enters at the right place.
+- T3's horizon: T3 is trained on 2 s windows from a known start and carries its state rather than
+  reading depth from the keypoints (alone it drifts metres within seconds in view: docs/ESTIMATORS.md,
+  "T3"). So it is used within that horizon: after the start, while the person is seen confidently
+  (sigma >= 0.8) its state is re-initialised every step from this estimate (`t3_refresh`), and it
+  carries its own evidence (keypoints, IMU) over the partial occlusions and absences that follow.
+- T3 feedback (`feedback_t3`), two parts. (1) The paper's: while sigma < 0.7, T3 is fed the 33
+  landmarks of this step's pose (P3's rotations, the predicted translation t_{k-1} + v dt)
+  projected on the Z=1 plane, with the confidences the detector gave each landmark while the
+  person was last seen confidently (a running mean over steps with sigma >= 0.8; SYNTH_CONFIDENCE
+  before any), 0 (and the point 0) for landmarks that project outside the image (a detector sees
+  none there: out of view is not occlusion), so that its hidden state keeps following the person
+  while unseen. (2) Ours: when the person is seen again (START_MIN_LANDMARKS) after at least
+  REENTRY_UNSEEN_S with sigma < 0.7, T3's state restarts from the keypoint fit of this pose, as at
+  the start, so that it re-enters at the right place ((1) alone does not keep it there for
+  seconds).
 - Inputs: an unusable IMU sample (invalid or non-finite) holds that sensor's last usable one
   (`imu_held`); before any usable one, the sensor's bone is taken at rest. Keypoints that are not
   finite or lie more than KEYPOINT_MARGIN image sizes outside the image get confidence 0 (no
@@ -53,10 +66,10 @@ import torch
 from estimator.interface import CameraFrame, Diagnostics, Estimate, Estimator, ImuSample, RigInfo
 from estimator.robustcap.config import VARIANTS, RobustCapConfig
 from estimator.robustcap.features import (KeypointHold, NOMINAL_MOUNTS, bone_orientations, hold_frames, imu_features,
-                                          variant_imu_inputs)
-from estimator.robustcap.networks import (FUSION_HIGH, FUSION_LOW, RobustCapNetworks, fusion_weight,
-                                          supporting_foot_velocity, translation_filter)
-from estimator.robustcap.optimize import MIN_DEPTH_M, PoseOptimizer, fk_matrices
+                                          t3_input, variant_imu_inputs)
+from estimator.robustcap.networks import (FUSION_HIGH, FUSION_LOW, REST_POSITION_M, RobustCapNetworks,
+                                          fusion_weight, supporting_foot_velocity, translation_filter)
+from estimator.robustcap.optimize import MIN_DEPTH_M, PoseOptimizer, fk_matrices, translation_from_keypoints
 from estimator.rotations import matrix_to_quat_wxyz, sixd_to_matrix
 from sim.body.anatomy import NUM_IMUS, NUM_LANDMARKS, ROOT_IMU_INDEX
 from sim.body.skeleton import JOINT_INDEX, NUM_JOINTS, Skeleton
@@ -75,7 +88,9 @@ P1_FEEDBACK_DISAGREEMENT_M = 0.05  # mean joint distance P1 vs P2 that calls for
 P1_FEEDBACK_COOLDOWN_S = 1.0
 SYNTH_CONFIDENCE = 0.9             # landmark confidence of the T3 feedback before a confident frame was seen
 VISIBLE_CONF_RATE = 0.1            # running-mean rate of the visible confidences
-REST_DEPTH_M = 5.0                 # start: the person this far in front of the camera (training cameras: 3-8 m)
+START_MIN_LANDMARKS = 12           # the translation start needs this many landmarks ...
+START_MIN_CONFIDENCE = 0.5         # ... of at least this confidence
+REENTRY_UNSEEN_S = 0.5             # T3 feedback: seen again after at least this long with sigma < 0.7
 KEYPOINT_MARGIN = 1.0              # keypoints beyond this many image sizes outside the image are dropped
 FEET = [JOINT_INDEX["l_foot"], JOINT_INDEX["r_foot"]]
 TORSO = [0] + [JOINT_INDEX[n] for n in ("l_hip", "r_hip", "spine1", "spine2", "spine3", "neck", "l_collar",
@@ -167,6 +182,7 @@ class RobustCapEstimator(Estimator):
         # the P1 trigger's constants (module docstring), per instance so that studies can vary them
         self.p1_feedback_sigma, self.p1_feedback_frames = P1_FEEDBACK_SIGMA, P1_FEEDBACK_FRAMES
         self.p1_feedback_disagreement_m, self.p1_feedback_cooldown_s = P1_FEEDBACK_DISAGREEMENT_M, P1_FEEDBACK_COOLDOWN_S
+        self.t3_refresh = True  # module docstring, "T3's horizon"; a study's switch
         self._rig: RigInfo | None = None
 
     # ---- reset ----------------------------------------------------------------------------------
@@ -195,6 +211,8 @@ class RobustCapEstimator(Estimator):
         self.last_p1_feedback_s = -np.inf
         self.visible_conf = np.full(NUM_LANDMARKS, SYNTH_CONFIDENCE)
         self.root_cam = FACING_CAMERA.copy()
+        self.t3_started = False
+        self.unseen_steps = 0
         self.last_good: Estimate | None = None
 
     # ---- helpers ----------------------------------------------------------------------------------
@@ -239,7 +257,7 @@ class RobustCapEstimator(Estimator):
                     "p3": nets["p3"].initial_state(1, frame[self.config.p3_frame]),
                     "t1": nets["t1"].initial_state(1, frame[self.config.p1_frame]),
                     "t2": nets["t2"].initial_state(1, frame[self.config.p1_frame]),
-                    "t3": nets["t3"].initial_state(1, torch.tensor([[0.0, 0.0, REST_DEPTH_M]]))}
+                    "t3": nets["t3"].initial_state(1, torch.tensor([REST_POSITION_M]))}
 
     def _root_from_joints(self, local: np.ndarray, joints_cam: np.ndarray) -> np.ndarray:
         """vision_only's root orientation (no IMU): the rotation that best turns the torso joints of
@@ -254,12 +272,16 @@ class RobustCapEstimator(Estimator):
             self.root_cam = R
         return self.root_cam
 
+    def _landmarks_rel(self, G: np.ndarray, P: np.ndarray) -> np.ndarray:
+        """(33, 3) landmarks of the pose (global rotations G, root-relative joints P), root-relative."""
+        opt = self.optimizer
+        return P[opt.lm_body] + np.einsum("kij,kj->ki", G[opt.lm_body], opt.lm_pos)
+
     def _landmarks_z1(self, G: np.ndarray, P: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(33, 2) landmarks of the pose (global rotations G, root-relative joints P, camera frame) at
         translation t, projected on the Z=1 plane (depth clipped to the optimiser's minimum), and
         (33,) whether each falls inside the image in front of the camera (pinhole bounds check)."""
-        opt = self.optimizer
-        lm = P[opt.lm_body] + np.einsum("kij,kj->ki", G[opt.lm_body], opt.lm_pos) + t
+        lm = self._landmarks_rel(G, P) + t
         z = np.maximum(lm[:, 2], MIN_DEPTH_M)
         xy = lm[:, :2] / z[:, None]
         K = self.K
@@ -341,8 +363,34 @@ class RobustCapEstimator(Estimator):
             self.foot_prev = feet
         synth = False
         t3 = None
+        start_conf = kpf["conf"][0].numpy()
+        start_conf = np.where(start_conf >= START_MIN_CONFIDENCE, start_conf, 0.0)
+        seen = (start_conf > 0).sum() >= START_MIN_LANDMARKS
+        t3_restart = ""  # "start" / "reentry": T3's state restarted from the keypoint fit at this step
+        starting = mode == "fused" and not self.t3_started and seen
+        reentering = (self.feedback_t3 and self.t3_started and seen
+                      and self.unseen_steps * self.dt >= REENTRY_UNSEEN_S)
+        if self.t3_refresh and mode == "fused" and self.t3_started and not reentering and sigma >= FUSION_HIGH \
+                and self.t is not None:
+            # T3 lives in the horizon it was trained for: while the person is seen confidently its
+            # state follows this estimate, so that it carries its own evidence over the next seconds.
+            st["t3"] = nets["t3"].initial_state(1, torch.tensor(self.t[None], dtype=torch.float32))
+        if starting or reentering:
+            # Start (module docstring): where the person is first seen, this pose's landmarks fitted
+            # to the confident keypoints; T3 starts from there as it does in training. Re-entry
+            # (T3 feedback): T3's state restarts from the same fit.
+            t_fit = translation_from_keypoints(self._landmarks_rel(G, P), kpf["kp_z1"][0].numpy(), start_conf,
+                                               np.array(REST_POSITION_M) if self.t is None else self.t)
+            if t_fit is not None:
+                st["t3"] = nets["t3"].initial_state(1, torch.tensor(t_fit[None], dtype=torch.float32))
+                if starting:
+                    self.t = t_fit - v_cam * self.dt
+                self.t3_started = True
+                self.unseen_steps = 0
+                t3_restart = "start" if starting else "reentry"
+        self.unseen_steps = self.unseen_steps + 1 if sigma < FUSION_LOW else 0
         if mode != "imu_only":
-            t_pred = (np.array([0.0, 0.0, REST_DEPTH_M]) if self.t is None else self.t) + v_cam * self.dt
+            t_pred = (np.array(REST_POSITION_M) if self.t is None else self.t) + v_cam * self.dt
             kp_z1, t3_conf = kpf["kp_z1"].reshape(1, -1).float(), conf
             if self.feedback_t3 and sigma < FUSION_LOW and self.t is not None:
                 xy, inside = self._landmarks_z1(G, P, t_pred)
@@ -350,10 +398,11 @@ class RobustCapEstimator(Estimator):
                 t3_conf = torch.tensor((self.visible_conf * inside)[None], dtype=torch.float32)
                 synth = True
             self.t3_input = (kp_z1.double().reshape(NUM_LANDMARKS, 2).numpy(), t3_conf.double()[0].numpy())  # inspection
-            out, st["t3"] = nets["t3"].step(torch.cat([parts["visual"], kp_z1, t3_conf], dim=-1), st["t3"])
+            t3_in = t3_input(parts["visual"], kp_z1.reshape(1, NUM_LANDMARKS, 2), t3_conf, cfg.t3_geometry)
+            out, st["t3"] = nets["t3"].step(t3_in, st["t3"])
             t3 = out.double()[0].numpy()
         if mode == "imu_only":
-            t = (np.array([0.0, 0.0, REST_DEPTH_M]) if self.t is None else self.t) + v_cam * self.dt
+            t = (np.array(REST_POSITION_M) if self.t is None else self.t) + v_cam * self.dt
         elif mode == "vision_only" or self.t is None:
             t = t3
         else:
@@ -398,13 +447,14 @@ class RobustCapEstimator(Estimator):
         joints = P + t
         # every network's output reaches these (a non-finite state makes its output non-finite at once)
         ok = all(np.isfinite(x).all() for x in (quats, joints, contact))
-        diag_extra = {**timings, **energy, "held_output": not ok}
+        diag_extra = {**timings, **energy, "held_output": not ok,
+                      "t3_start": t3_restart == "start", "t3_reentry_restart": t3_restart == "reentry"}
         if not ok:
             self.states = prev_states
             if self.last_good is None:
                 quats = np.tile([1.0, 0.0, 0.0, 0.0], (NUM_JOINTS, 1))
                 quats[0] = matrix_to_quat(FACING_CAMERA)
-                t = np.array([0.0, 0.0, REST_DEPTH_M])
+                t = np.array(REST_POSITION_M)
                 joints = fk_matrices(quat_to_matrix(quats), self.offsets)[1] + t
                 contact = np.full(2, 0.5)
             else:

@@ -1,7 +1,8 @@
 """RobustCap's per-frame optimisation (FACTS.md section 1), run online: one damped Gauss-Newton step
 over (pose, translation) of
 
-    E = 1 E_2D + 1 E_3D + 30 E_prior + 15.2 E_angle + 0.5 E_ori   (the paper: 0.1 E_prior; see W_PRIOR)
+    E = 1 E_2D + 1 E_3D + 30 E_prior + 15.2 E_angle + 0.5 E_ori + W_TRANSLATION |dt|^2
+    (the paper: 0.1 E_prior and no translation term; see W_PRIOR, W_TRANSLATION)
 
 started from the networks' estimate of this frame (P3's rotations, the filtered translation).
 
@@ -46,6 +47,16 @@ from sim.body.skeleton import JOINT_INDEX, NUM_JOINTS, PARENTS, Skeleton
 # PA-MPJPE was 32/32 mm at 0.1, 28/27 at 10, 26/24 at 30 and 23/22 without the optimisation, while
 # TE was 99/71 cm at 0.1, 100/75 at 10, 100/76 at 30 and 194/239 without (weights of an earlier run).
 W_2D, W_3D, W_PRIOR, W_ANGLE, W_ORI = 1.0, 1.0, 30.0, 15.2, 0.5
+# The translation's prior: the step starts at the filtered translation (T3 and the velocity through
+# the complementary filter). Without a prior on its increment (the paper has none) one Gauss-Newton
+# step sets the translation from the 2D keypoints alone every frame: T3, the filter and the T3
+# feedback then have no say, and the jitter is the detector's (about 20,000 m/s^3 in view against
+# 700 without the step). Against about 33 confident landmarks (about 33 per m^2 across the view,
+# far less in depth), W_TRANSLATION = 3 leaves the step most of its lateral pull and the filter a
+# say in depth. Measured on out_of_view_reentry / occlusion_walk (shipped weights, TE cm): weight 0
+# gave 44 / 14 in view, 48 after re-entry (no_feedback_t3 48); 3 gave 33 / 12 in view, 56 after
+# re-entry (no_feedback_t3 145), 124 out of view (0: 84); 10 and 30 raised TE everywhere.
+W_TRANSLATION = 3.0
 DAMPING = 1e-4          # Levenberg term on the normal equations (the prior already regularises the rotations)
 MAX_ROTATION_RAD = 0.3  # a step's increment per body and of the translation is clipped to these
 MAX_TRANSLATION_M = 0.3
@@ -83,6 +94,34 @@ def fk_matrices(local_rotmat: np.ndarray, offsets_m: np.ndarray) -> tuple[np.nda
     return G, P
 
 
+def translation_from_keypoints(landmarks_rel_m: np.ndarray, keypoints_z1: np.ndarray, confidence: np.ndarray,
+                               start_m: np.ndarray, iterations: int = 10) -> np.ndarray | None:
+    """The root translation (3,) that best projects the root-relative landmarks (33, 3) of a known
+    pose (camera frame) onto the Z=1 keypoints (33, 2), confidence-weighted: Gauss-Newton on the
+    3 unknowns from `start_m` (a pinhole PnP with the rotation given). None when fewer than 4
+    landmarks have confidence or the fit does not end in front of the camera."""
+    use = confidence > 0
+    if use.sum() < 4:
+        return None
+    L, k, w = landmarks_rel_m[use], keypoints_z1[use], np.sqrt(confidence[use])
+    t = np.asarray(start_m, float).copy()
+    for _ in range(iterations):
+        p = L + t
+        z = np.maximum(p[:, 2], MIN_DEPTH_M)
+        proj = p[:, :2] / z[:, None]
+        r = ((proj - k) * w[:, None]).reshape(-1)
+        J = np.zeros((len(p), 2, 3))
+        J[:, 0, 0] = J[:, 1, 1] = 1.0 / z
+        J[:, :, 2] = -proj / z[:, None]
+        J = (J * w[:, None, None]).reshape(-1, 3)
+        step = np.linalg.lstsq(J, -r, rcond=None)[0]
+        t = t + step
+        if np.linalg.norm(step) < 1e-4:
+            break
+    ok = np.isfinite(t).all() and (L[:, 2] + t[2] > MIN_DEPTH_M).all()
+    return t if ok else None
+
+
 @dataclass(frozen=True)
 class OptimizationResult:
     local_rotmat: np.ndarray  # (24, 3, 3), joint 0 the root in the camera frame
@@ -93,9 +132,10 @@ class OptimizationResult:
 
 
 class PoseOptimizer:
-    """One Gauss-Newton step of the energy above for one skeleton (the estimator's mean shape)."""
+    """One Gauss-Newton step of the energy above for one skeleton (the estimator's mean shape);
+    `translation_weight`: W_TRANSLATION unless a study varies it."""
 
-    def __init__(self, skeleton: Skeleton | None = None):
+    def __init__(self, skeleton: Skeleton | None = None, translation_weight: float = W_TRANSLATION):
         skel = skeleton or Skeleton()
         self.offsets = np.asarray(skel.offsets_m, float)
         sites = landmark_sites(skel)
@@ -107,7 +147,7 @@ class PoseOptimizer:
         self.hinge_joint = np.array([JOINT_INDEX[j] for j, _, _ in HINGES])
         self.hinge_axis = np.array([a for _, a, _ in HINGES])
         self.hinge_sign = np.array([s for _, _, s in HINGES])
-        self.H_prior = np.diag(np.r_[np.full(3 * NUM_JOINTS, W_PRIOR), np.zeros(3)]) + DAMPING * np.eye(75)
+        self.H_prior = np.diag(np.r_[np.full(3 * NUM_JOINTS, W_PRIOR), np.full(3, translation_weight)]) + DAMPING * np.eye(75)
 
     def flexion_rad(self, local_rotmat: np.ndarray) -> np.ndarray:
         """(4,) knee/elbow flexion angles (HINGES order, flexion positive): the first intrinsic angle of
@@ -166,7 +206,8 @@ class PoseOptimizer:
                 res.append(r2.reshape(-1))
                 terms["e_2d"] = float(r2.ravel() @ r2.ravel())
 
-        # E_prior's residual is the increment itself (zero at the start): W_PRIOR on the rotation diagonal of H.
+        # E_prior's residual is the increment itself (zero at the start): W_PRIOR on the rotation diagonal
+        # of H, W_TRANSLATION on the translation's.
         terms["e_prior"] = 0.0
 
         flex = self.flexion_rad(local_rotmat)
