@@ -21,7 +21,7 @@ session:
   seed: 808
 estimators: [robustcap, imu_only, vision_only]
 # Thresholds: pass ~1.25x, acceptable ~2x of robustcap's figure at seed 808 (scripts/measure_scenarios.py,
-# the trained weights of 06:53 UTC: step 3000/3000, sha256 b9b86cab4bf0); the measured value follows each line.
+# the shipped weights, sha256 b9b86cab4bf0, with the estimator of commit 07118a2); the measured value follows each line.
 criteria:
-  - {metric: mpjpe_mm, phase: overall, pass: 70, acceptable: 110}  # measured 55.9
-  - {metric: te_cm, phase: overall, pass: 38, acceptable: 60}  # measured 30.6
+  - {metric: mpjpe_mm, phase: overall, pass: 70, acceptable: 110}  # measured 55.7
+  - {metric: te_cm, phase: overall, pass: 28, acceptable: 45}  # measured 22.5
