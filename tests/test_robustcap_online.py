@@ -164,18 +164,19 @@ def test_one_gauss_newton_step_reduces_every_error():
     assert res.energy_model < 0.6 * res.energy_before
 
 
-def test_the_translation_prior_leaves_the_filter_a_say_in_depth():
-    """With W_TRANSLATION the step still moves the translation most of the way across the view, but
-    only a part of the way in depth (where the keypoints constrain it weakly), and the pose improves
-    as much as without the prior."""
+def test_a_translation_prior_leaves_the_filter_a_say_in_depth():
+    """With a translation prior of 3 per m^2 (docs/ESTIMATORS.md, "Optimisation": studied, not the
+    default) the step still moves the translation most of the way across the view, but only a part
+    of the way in depth (where the keypoints constrain it weakly), and the pose improves as much as
+    without the prior."""
     skel, problem, t_true, errors = _perturbed_pose_problem()
     free = PoseOptimizer(skel, translation_weight=0.0).step(*problem)
-    damped = PoseOptimizer(skel).step(*problem)
+    damped = PoseOptimizer(skel, translation_weight=3.0).step(*problem)
     t0 = problem[1]
     d_free, d_damped = free.root_pos_m - t0, damped.root_pos_m - t0
     lateral = np.linalg.norm(d_damped[:2]) / np.linalg.norm(d_free[:2])
     depth = d_damped[2] / d_free[2]
-    assert 0.8 < lateral < 0.97, lateral  # measured 0.91 (W_TRANSLATION 3)
+    assert 0.8 < lateral < 0.97, lateral  # measured 0.91
     assert 0.1 < depth < 0.4, depth       # measured 0.19
     assert np.linalg.norm(damped.root_pos_m - t_true) < np.linalg.norm(t0 - t_true)
     assert errors(damped.local_rotmat, damped.root_pos_m)[2] > 0.8 * errors(*problem[:2])[2]

@@ -47,16 +47,16 @@ from sim.body.skeleton import JOINT_INDEX, NUM_JOINTS, PARENTS, Skeleton
 # PA-MPJPE was 32/32 mm at 0.1, 28/27 at 10, 26/24 at 30 and 23/22 without the optimisation, while
 # TE was 99/71 cm at 0.1, 100/75 at 10, 100/76 at 30 and 194/239 without (weights of an earlier run).
 W_2D, W_3D, W_PRIOR, W_ANGLE, W_ORI = 1.0, 1.0, 30.0, 15.2, 0.5
-# The translation's prior: the step starts at the filtered translation (T3 and the velocity through
-# the complementary filter). Without a prior on its increment (the paper has none) one Gauss-Newton
-# step sets the translation from the 2D keypoints alone every frame: T3, the filter and the T3
-# feedback then have no say, and the jitter is the detector's (about 20,000 m/s^3 in view against
-# 700 without the step). Against about 33 confident landmarks (about 33 per m^2 across the view,
-# far less in depth), W_TRANSLATION = 3 leaves the step most of its lateral pull and the filter a
-# say in depth. Measured on out_of_view_reentry / occlusion_walk (shipped weights, TE cm): weight 0
-# gave 44 / 14 in view, 48 after re-entry (no_feedback_t3 48); 3 gave 33 / 12 in view, 56 after
-# re-entry (no_feedback_t3 145), 124 out of view (0: 84); 10 and 30 raised TE everywhere.
-W_TRANSLATION = 3.0
+# The translation's prior (the paper has none), 0 by default. Without a prior on its increment one
+# Gauss-Newton step sets the translation from the 2D keypoints alone every frame (about 33 confident
+# landmarks pull it with a weight of about 33 per m^2 across the view, far less in depth): T3, the
+# filter and the T3 feedback then have no say, and the detector's noise goes into the output
+# (jitter about 15,000-20,000 m/s^3 in view against 700 without the step). A weight of 3 halves the
+# jitter and gives T3 a say, but on the evaluation sets it raised TE where it counts (reentry_eval:
+# 62 -> 71 cm in view, 2 s after re-entry 206 -> 200 with no_feedback_t3 at 197; test split hidden:
+# 164 -> 186 cm) while it lowered it in some scenarios (occlusion_walk in view 14 -> 12,
+# fast_motion 31 -> 24): docs/ESTIMATORS.md, "Optimisation"; scripts/study_translation_prior.py.
+W_TRANSLATION = 0.0
 DAMPING = 1e-4          # Levenberg term on the normal equations (the prior already regularises the rotations)
 MAX_ROTATION_RAD = 0.3  # a step's increment per body and of the translation is clipped to these
 MAX_TRANSLATION_M = 0.3
