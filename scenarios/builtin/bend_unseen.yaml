@@ -22,7 +22,7 @@ session:
   seed: 404
 estimators: [robustcap, imu_only, vision_only, no_feedback_p1]
 # Thresholds: pass ~1.25x, acceptable ~2x of robustcap's figure at seed 404 (scripts/measure_scenarios.py,
-# the shipped weights, sha256 b9b86cab4bf0, with the estimator of commit 07118a2); the measured value follows each line.
+# the shipped weights, sha256 b9b86cab4bf0, with the estimator of commit 7fb755f); the measured value follows each line.
 criteria:
   - {metric: mpjpe_mm, phase: visible, pass: 80, acceptable: 130}  # measured 63.8
   - {metric: mpjpe_mm, phase: hidden, pass: 135, acceptable: 220}  # measured 109.9

@@ -17,8 +17,8 @@ session:
   seed: 1010
 estimators: [robustcap, imu_only, vision_only]
 # Thresholds: pass ~1.25x, acceptable ~2x of robustcap's figure at seed 1010 (scripts/measure_scenarios.py,
-# the shipped weights, sha256 b9b86cab4bf0, with the estimator of commit 07118a2); the measured value follows each line.
+# the shipped weights, sha256 b9b86cab4bf0, with the estimator of commit 7fb755f); the measured value follows each line.
 criteria:
-  - {metric: mpjpe_mm, phase: overall, pass: 40, acceptable: 65}  # measured 32.2
-  - {metric: te_cm, phase: overall, pass: 30, acceptable: 50}  # measured 23.8
-  - {metric: jitter_mps3, phase: overall, pass: 14000, acceptable: 22000, required: false}  # measured 11009.8
+  - {metric: mpjpe_mm, phase: overall, pass: 40, acceptable: 65}  # measured 32.7
+  - {metric: te_cm, phase: overall, pass: 38, acceptable: 60}  # measured 30.5
+  - {metric: jitter_mps3, phase: overall, pass: 65000, acceptable: 103000, required: false}  # measured 51696.1

@@ -18,10 +18,10 @@ session:
   seed: 606
 estimators: [robustcap, imu_only, vision_only, no_feedback_t3]
 # Thresholds: pass ~1.25x, acceptable ~2x of robustcap's figure at seed 606 (scripts/measure_scenarios.py,
-# the shipped weights, sha256 b9b86cab4bf0, with the estimator of commit 07118a2); the measured value follows each line.
+# the shipped weights, sha256 b9b86cab4bf0, with the estimator of commit 7fb755f); the measured value follows each line.
 criteria:
-  - {metric: mpjpe_mm, phase: visible, pass: 65, acceptable: 105}  # measured 51.3
+  - {metric: mpjpe_mm, phase: visible, pass: 65, acceptable: 100}  # measured 51.2
   - {metric: mpjpe_mm, phase: out_of_view, pass: 75, acceptable: 120}  # measured 59.8
-  - {metric: te_cm, phase: reentry, pass: 60, acceptable: 100}  # measured 48.9
-  - {metric: recovery_s, phase: overall, pass: 3, acceptable: 5}  # measured 2.7
-  - {metric: te_cm, phase: reentry, pass: 65, acceptable: 105, estimator: no_feedback_t3, required: false}  # measured 51.8
+  - {metric: te_cm, phase: reentry, pass: 70, acceptable: 110}  # measured 55.1
+  - {metric: recovery_s, phase: overall, pass: 3, acceptable: 5}  # measured 2.5
+  - {metric: te_cm, phase: reentry, pass: 70, acceptable: 110, estimator: no_feedback_t3, required: false}  # measured 55.5

@@ -20,8 +20,8 @@ session:
   seed: 707
 estimators: [robustcap, imu_only, vision_only]
 # Thresholds: pass ~1.25x, acceptable ~2x of robustcap's figure at seed 707 (scripts/measure_scenarios.py,
-# the shipped weights, sha256 b9b86cab4bf0, with the estimator of commit 07118a2); the measured value follows each line.
+# the shipped weights, sha256 b9b86cab4bf0, with the estimator of commit 7fb755f); the measured value follows each line.
 criteria:
-  - {metric: mpjpe_mm, phase: overall, pass: 70, acceptable: 110}  # measured 54.3
-  - {metric: te_cm, phase: overall, pass: 45, acceptable: 70}  # measured 34.3
+  - {metric: mpjpe_mm, phase: overall, pass: 70, acceptable: 110}  # measured 54.4
+  - {metric: te_cm, phase: overall, pass: 35, acceptable: 55}  # measured 28.3
   - {metric: mpjpe_mm, phase: overall, pass: 80, acceptable: 130, estimator: imu_only, required: false}  # measured 63.9

@@ -22,9 +22,9 @@ session:
   seed: 101
 estimators: [robustcap, imu_only, vision_only]
 # Thresholds: pass ~1.25x, acceptable ~2x of robustcap's figure at seed 101 (scripts/measure_scenarios.py,
-# the shipped weights, sha256 b9b86cab4bf0, with the estimator of commit 07118a2); the measured value follows each line.
+# the shipped weights, sha256 b9b86cab4bf0, with the estimator of commit 7fb755f); the measured value follows each line.
 criteria:
   - {metric: mpjpe_mm, phase: visible, pass: 55, acceptable: 85}  # measured 43.7
-  - {metric: mpjpe_mm, phase: partly_occluded, pass: 50, acceptable: 80}  # measured 40.9
+  - {metric: mpjpe_mm, phase: partly_occluded, pass: 50, acceptable: 80}  # measured 41
   - {metric: mpjpe_mm, phase: hidden, pass: 65, acceptable: 105}  # measured 52
-  - {metric: te_cm, phase: hidden, pass: 60, acceptable: 95}  # measured 46.5
+  - {metric: te_cm, phase: hidden, pass: 60, acceptable: 95}  # measured 46.8

@@ -18,10 +18,10 @@ session:
   seed: 202
 estimators: [robustcap, imu_only, vision_only, no_feedback_t3]
 # Thresholds: pass ~1.25x, acceptable ~2x of robustcap's figure at seed 202 (scripts/measure_scenarios.py,
-# the shipped weights, sha256 b9b86cab4bf0, with the estimator of commit 07118a2); the measured value follows each line.
+# the shipped weights, sha256 b9b86cab4bf0, with the estimator of commit 7fb755f); the measured value follows each line.
 criteria:
-  - {metric: mpjpe_mm, phase: visible, pass: 85, acceptable: 135}  # measured 66.8
-  - {metric: te_cm, phase: reentry, pass: 65, acceptable: 105}  # measured 52.1
+  - {metric: mpjpe_mm, phase: visible, pass: 85, acceptable: 135}  # measured 66.7
+  - {metric: te_cm, phase: reentry, pass: 60, acceptable: 95}  # measured 48.7
   - {metric: mpjpe_mm, phase: reentry, pass: 75, acceptable: 120}  # measured 61
   - {metric: recovery_s, phase: overall, pass: 0.75, acceptable: 1.25}  # measured 0.6
-  - {metric: te_cm, phase: reentry, pass: 70, acceptable: 110, estimator: no_feedback_t3, required: false}  # measured 55.5
+  - {metric: te_cm, phase: reentry, pass: 60, acceptable: 95, estimator: no_feedback_t3, required: false}  # measured 48.4

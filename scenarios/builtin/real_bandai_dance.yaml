@@ -15,7 +15,7 @@ session:
   seed: 1313
 estimators: [robustcap, imu_only, vision_only]
 # Thresholds: pass ~1.25x, acceptable ~2x of robustcap's figure at seed 1313 (scripts/measure_scenarios.py,
-# the shipped weights, sha256 b9b86cab4bf0, with the estimator of commit 07118a2); the measured value follows each line.
+# the shipped weights, sha256 b9b86cab4bf0, with the estimator of commit 7fb755f); the measured value follows each line.
 criteria:
   - {metric: mpjpe_mm, phase: overall, pass: 130, acceptable: 205}  # measured 102.4
-  - {metric: te_cm, phase: overall, pass: 45, acceptable: 75}  # measured 37.1
+  - {metric: te_cm, phase: overall, pass: 45, acceptable: 75}  # measured 37

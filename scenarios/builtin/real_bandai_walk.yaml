@@ -15,7 +15,7 @@ session:
   seed: 1212
 estimators: [robustcap, imu_only, vision_only]
 # Thresholds: pass ~1.25x, acceptable ~2x of robustcap's figure at seed 1212 (scripts/measure_scenarios.py,
-# the shipped weights, sha256 b9b86cab4bf0, with the estimator of commit 07118a2); the measured value follows each line.
+# the shipped weights, sha256 b9b86cab4bf0, with the estimator of commit 7fb755f); the measured value follows each line.
 criteria:
   - {metric: mpjpe_mm, phase: overall, pass: 120, acceptable: 195}  # measured 97.6
-  - {metric: te_cm, phase: overall, pass: 30, acceptable: 50}  # measured 24.2
+  - {metric: te_cm, phase: overall, pass: 25, acceptable: 39}  # measured 19.7

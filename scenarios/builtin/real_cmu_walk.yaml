@@ -16,7 +16,7 @@ session:
   seed: 1111
 estimators: [robustcap, imu_only, vision_only]
 # Thresholds: pass ~1.25x, acceptable ~2x of robustcap's figure at seed 1111 (scripts/measure_scenarios.py,
-# the shipped weights, sha256 b9b86cab4bf0, with the estimator of commit 07118a2); the measured value follows each line.
+# the shipped weights, sha256 b9b86cab4bf0, with the estimator of commit 7fb755f); the measured value follows each line.
 criteria:
-  - {metric: mpjpe_mm, phase: overall, pass: 75, acceptable: 120}  # measured 60.8
-  - {metric: te_cm, phase: overall, pass: 34, acceptable: 55}  # measured 26.8
+  - {metric: mpjpe_mm, phase: overall, pass: 75, acceptable: 120}  # measured 60.9
+  - {metric: te_cm, phase: overall, pass: 26, acceptable: 40}  # measured 20.9

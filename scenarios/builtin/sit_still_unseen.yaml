@@ -23,9 +23,9 @@ session:
   seed: 303
 estimators: [robustcap, imu_only, vision_only, no_feedback_p1]
 # Thresholds: pass ~1.25x, acceptable ~2x of robustcap's figure at seed 303 (scripts/measure_scenarios.py,
-# the shipped weights, sha256 b9b86cab4bf0, with the estimator of commit 07118a2); the measured value follows each line.
+# the shipped weights, sha256 b9b86cab4bf0, with the estimator of commit 7fb755f); the measured value follows each line.
 criteria:
   - {metric: mpjpe_mm, phase: visible, pass: 27, acceptable: 45}  # measured 21.9
   - {metric: mpjpe_mm, phase: hidden, pass: 45, acceptable: 75}  # measured 36.5
-  - {metric: te_cm, phase: hidden, pass: 32, acceptable: 50}  # measured 25.5
+  - {metric: te_cm, phase: hidden, pass: 24, acceptable: 39}  # measured 19.6
   - {metric: mpjpe_mm, phase: hidden, pass: 45, acceptable: 75, estimator: no_feedback_p1, required: false}  # measured 36.5
