@@ -223,22 +223,38 @@ MARGIN = 0.02  # a comparison holds when the first figure is lower by more than 
 # measurements behind it); rewrite it when the estimator changes.
 WHY_NOT = """### Where they do not hold, and why
 
-- **The feedbacks make no measurable difference** (`no_feedback_t3`, `no_feedback_p1` within 1 % of
-  `robustcap` everywhere, so the ablation order fails at its middle step). The per-frame Gauss-Newton
-  step of the optimisation places the body from the 2D keypoints whenever there are any (its
-  translation has no prior), so the complementary filter and T3 have no say while the person is
-  seen; while unseen the filter integrates velocity alone (a = 0.05 sigma = 0). T3's hidden state,
-  fed or not while unseen, therefore never reaches the output. The paper's single L-BFGS iteration is
-  a small step that leaves the filter in charge. The same full step makes `robustcap` jittery (about
-  20,000 m/s^3 in view against `no_optimization`'s 700).
-- **T3 alone does not find depth online**: it is trained from each window's true initial state and
-  runs online from a rest depth (5 m); `no_optimization`'s TE is 2-3 m in view.
-- **P1 keeps a seated or bent pose by itself** in the unseen scenarios (its LSTM saw the motion), and
-  its feedback fires rarely, so there is little for the feedback to repair.
-- **Bandai clips** (real motion of other styles, 1.84x the walking MPJPE) are farther from the
-  procedural and CMU training motions than the 1.5x asked for.
-- What would change it: a translation prior (or a damped step) in the optimisation, T3 and the other
-  networks trained from perturbed or rest initial states, and scenarios where P1 loses the pose."""
+- **The T3 feedback** (`no_feedback_t3` within 2 % of `robustcap`, so the ablation order also fails
+  at its middle step on TE). T3 as trained (2 s windows from the true start, the authors' practice)
+  carries its state rather than reading depth from the keypoints: run alone from a correct start it
+  drifts metres within seconds even in full view (fast_motion: 2.3 m after 3 s; docs/ESTIMATORS.md,
+  "T3's horizon"). The optimisation's per-frame keypoint fit therefore places the body (its
+  translation has no prior by default), and T3, fed the synthesised keypoints or not, barely reaches
+  the output. Giving T3 a say (a translation prior of 3 per m^2 with T3 restarted on re-entry) makes
+  the feedback win in the re-entry scenarios (out_of_view_reentry 52 vs 56 cm, long_out_of_view 49
+  vs 52) but raised TE on the evaluation sets (reentry_eval 200 vs 197 cm after re-entry, against
+  182 with the default, and 71 against 63 cm in view; the test split while hidden 186 against 164),
+  so it is not the default
+  (docs/ESTIMATORS.md, "Optimisation"). Retraining T3 from rest, also with the torso's
+  weak-perspective position as input, left it at about 1 m RMS in view: no better source than the
+  keypoint fit. What would change it: a T3 trained on long windows with re-entries, so that it
+  tracks rather than carries.
+- **The P1 feedback** (sitting or bending while unseen: `no_feedback_p1` within noise of
+  `robustcap`). P1 keeps the seated and bent poses by itself from the static IMU signals, and a
+  re-initialised P1 returns to its own estimate within about 3 s: in a study (not shipped) P1
+  re-initialised from the last confident P2 joints at the moment vision was lost gave the same
+  hidden MPJPE on sit_still_unseen (36.6 against 36.5 mm), and P1 re-initialised from a poor P2
+  (150 mm, a person seated behind a table) was back at its own 80 mm 3 s later. A state reset cannot
+  carry over a 20 s unseen period. What would change it: a P1 that holds a state over long windows
+  (trained on 10 s or longer sequences), or a case where P1's own estimate is wrong and P2's right.
+- **Bandai clips** (1.8x the walking MPJPE, PA-MPJPE 80 against 21 mm): the motion style is outside
+  the training data, not an import defect (knee direction, toe-out and hip angles match the CMU
+  walks). Narrow and crossing steps (median ankle spacing <= 0.02 m against the procedural walks'
+  fixed 0.20 m) carry the largest errors (the 'feminine' catwalk: legs 192 mm, the estimator puts
+  the feet apart), then hands carried wide, a hunched posture and the non-walking gestures (bow,
+  wave, guide: 127-163 mm). The audit also found the retargeted soles tilted in stance (Bandai 15-18
+  deg toe-down, CMU 5-14 deg toe-up). The branch `procedural-style` widens the procedural walks'
+  style (step width -0.05 to 0.35 m with crossing steps, arm abduction and swing, elbow flexion,
+  trunk lean, head pitch) and levels the soles; retraining on it is the next step."""
 
 
 def _lower(a, b) -> bool | None:

@@ -53,7 +53,7 @@ W_2D, W_3D, W_PRIOR, W_ANGLE, W_ORI = 1.0, 1.0, 30.0, 15.2, 0.5
 # filter and the T3 feedback then have no say, and the detector's noise goes into the output
 # (jitter about 15,000-20,000 m/s^3 in view against 700 without the step). A weight of 3 halves the
 # jitter and gives T3 a say, but on the evaluation sets it raised TE where it counts (reentry_eval:
-# 62 -> 71 cm in view, 2 s after re-entry 206 -> 200 with no_feedback_t3 at 197; test split hidden:
+# 63 -> 71 cm in view, 2 s after re-entry 182 -> 200 with no_feedback_t3 at 197; test split hidden:
 # 164 -> 186 cm) while it lowered it in some scenarios (occlusion_walk in view 14 -> 12,
 # fast_motion 31 -> 24): docs/ESTIMATORS.md, "Optimisation"; scripts/study_translation_prior.py.
 W_TRANSLATION = 0.0
