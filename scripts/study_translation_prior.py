@@ -3,8 +3,8 @@
 keypoints' pull against the filter's and T3's: run built-in scenarios with RobustCap at several
 translation weights, with and without the T3 feedback, and print TE and jitter per camera phase.
 
-    python scripts/study_translation_prior.py                                # out_of_view_reentry, occlusion_walk; 0 3 10 30
-    python scripts/study_translation_prior.py occlusion_walk --weights 0 3
+    python scripts/study_translation_prior.py                    # out_of_view_reentry, occlusion_walk, fast_motion; 0 3 10
+    python scripts/study_translation_prior.py occlusion_walk --weights 0 3 30
 
 Shipped weights, each scenario's pinned seed, one torch thread. The table in docs/ESTIMATORS.md
 ("Optimisation") was made with the defaults.
@@ -23,8 +23,8 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("scenarios", nargs="*", default=["out_of_view_reentry", "occlusion_walk"])
-    p.add_argument("--weights", nargs="+", type=float, default=[0.0, 3.0, 10.0, 30.0],
+    p.add_argument("scenarios", nargs="*", default=["out_of_view_reentry", "occlusion_walk", "fast_motion"])
+    p.add_argument("--weights", nargs="+", type=float, default=[0.0, 3.0, 10.0],
                    help="translation weights (per m^2 of increment) to try")
     args = p.parse_args(argv)
 

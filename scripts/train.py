@@ -101,15 +101,16 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     return args
 
 
-def load_config(args):
+def load_config(args, base=None):
+    """The run's configuration; `base`: the --finetune checkpoint's networks, whose configuration
+    --config changes."""
     from estimator.robustcap.config import RobustCapConfig
 
-    if args.finetune is not None:
-        model, _ = load_base(args)
+    if base is not None:
         changes = {} if args.config is None else json.loads(Path(args.config).read_text(encoding="utf-8"))
         if not isinstance(changes, dict):
             raise ConfigError(f"--config {args.config}: expected an object of RobustCapConfig settings")
-        cfg = RobustCapConfig.from_dict({**model.config.to_dict(), **changes}, f"--config {args.config}")
+        cfg = RobustCapConfig.from_dict({**base.config.to_dict(), **changes}, f"--config {args.config}")
         return dataclasses.replace(cfg, seed=args.seed, train_steps=args.steps or cfg.train_steps)
     name = args.config or ("quick" if args.quick else "default")
     if name == "default":
@@ -261,16 +262,16 @@ def train(args) -> dict:
     start = time.perf_counter()
     torch.set_num_threads(args.threads)
     torch.use_deterministic_algorithms(True)
-    cfg = load_config(args)
+    base_model, base_manifest = load_base(args) if args.finetune is not None else (None, None)
+    cfg = load_config(args, base_model)
     dataset = ensure_dataset(args)
     licences = source_licences(dataset.data["spec"])
     data_start = time.perf_counter()
     batches = training_batches(args.dataset, "train", cfg, seed=args.seed)
     val = validation_batches(args.dataset, cfg, args.val_windows)
     from estimator.robustcap.config import NETWORKS
-    base_model, finetuned_from = None, None
-    if args.finetune is not None:
-        base_model, base_manifest = load_base(args)
+    finetuned_from = None
+    if base_model is not None:
         base_model, fresh = carry_over(base_model, cfg, args.networks or NETWORKS)
         finetuned_from = dict(base_record(args, base_manifest), fresh_networks=fresh)
     trainer = Trainer(cfg, model=base_model, networks=args.networks or NETWORKS)

@@ -211,7 +211,7 @@ class Trainer:
                          "improved": self.keep_best(val)}
                 log.append(entry)
                 bar.write(f"step {self.steps}: val " + " ".join(f"{k} {v:.4g}" for k, v in net_losses(val).items()))
-                acc, n = dict.fromkeys(LOSS_NAMES, 0.0), 0
+                acc, n = {}, 0
         if val_batches is not None:
             self.load_best()
         return log
